@@ -1,0 +1,11 @@
+// The private extension mutualmocap._core: nanobind glue only, one file per core module.
+#include <nanobind/nanobind.h>
+
+namespace nb = nanobind;
+
+void bind_depth_corrector(nb::module_& m);
+
+NB_MODULE(_core, m) {
+    m.doc() = "mutualmocap's C++ core (private: import the public names from mutualmocap)";
+    bind_depth_corrector(m);
+}

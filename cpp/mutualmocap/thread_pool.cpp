@@ -1,0 +1,65 @@
+#include "mutualmocap/thread_pool.hpp"
+
+namespace mutualmocap {
+
+ThreadPool::ThreadPool(int threads) {
+    for (int i = 1; i < threads; ++i) workers_.emplace_back([this] { worker_loop(); });
+}
+
+ThreadPool::~ThreadPool() {
+    {
+        std::lock_guard<std::mutex> lock(mutex_);
+        stopping_ = true;
+    }
+    wake_.notify_all();
+    for (auto& worker : workers_) worker.join();
+}
+
+void ThreadPool::run(int tasks, const std::function<void(int)>& task) {
+    if (tasks <= 0) return;
+    if (workers_.empty() || tasks == 1) {
+        for (int i = 0; i < tasks; ++i) task(i);
+        return;
+    }
+    {
+        std::lock_guard<std::mutex> lock(mutex_);
+        task_ = &task;
+        tasks_ = tasks;
+        next_task_ = 0;
+        unfinished_ = tasks;
+        ++generation_;
+    }
+    wake_.notify_all();
+    drain();
+    std::unique_lock<std::mutex> lock(mutex_);
+    done_.wait(lock, [this] { return unfinished_ == 0; });
+    task_ = nullptr;
+}
+
+// Takes tasks of the current run until none is left; called by workers and by run()'s caller.
+void ThreadPool::drain() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    while (task_ != nullptr && next_task_ < tasks_) {
+        const int index = next_task_++;
+        const auto* task = task_;
+        lock.unlock();
+        (*task)(index);
+        lock.lock();
+        if (--unfinished_ == 0) done_.notify_all();
+    }
+}
+
+void ThreadPool::worker_loop() {
+    unsigned long seen = 0;
+    for (;;) {
+        {
+            std::unique_lock<std::mutex> lock(mutex_);
+            wake_.wait(lock, [&] { return stopping_ || generation_ != seen; });
+            if (stopping_) return;
+            seen = generation_;
+        }
+        drain();
+    }
+}
+
+}  // namespace mutualmocap

@@ -1,0 +1,188 @@
+"""Rigid transforms and the paper's rotations.
+
+Conventions (docs/ARCHITECTURE.md): a transform is a 4×4 float64 matrix named ``a_from_b`` with
+``p_a = a_from_b @ p_b``; chains read right to left (``world_from_camera = world_from_hmd @
+hmd_from_camera``). The world is right-handed, Y up; camera frames use OpenCV axes (x right,
+y down, z forward). Angles are radians.
+
+The paper writes a camera orientation as R = Rx(φ) Ry(θ) Rz(ψ) (pitch, yaw, roll), angles
+measured from a level camera looking along world +Z. A level OpenCV camera looking along +Z has
+its x axis along world −X and its y axis along world −Y, so ``camera_pose`` applies
+``LEVEL_CAMERA_AXES = diag(−1, −1, 1)`` first: ``world_from_camera[:3, :3] = Rx(φ) Ry(θ) Rz(ψ)
+@ LEVEL_CAMERA_AXES``. Roll then turns about the optical axis, yaw about the vertical, pitch about
+the camera's horizontal axis.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = [
+    "RIGID_TOLERANCE",
+    "LEVEL_CAMERA_AXES",
+    "rotation_x",
+    "rotation_y",
+    "rotation_z",
+    "rotation_from_euler",
+    "euler_from_rotation",
+    "rigid",
+    "invert_rigid",
+    "validate_rigid",
+    "transform_points",
+    "to_world",
+    "camera_pose",
+    "camera_angles",
+]
+
+#: Largest |RᵀR − I| entry (and last-row deviation) for a matrix to count as rigid.
+RIGID_TOLERANCE = 1e-6
+
+#: world_from_camera rotation of a level OpenCV camera looking along world +Z.
+LEVEL_CAMERA_AXES = np.diag([-1.0, -1.0, 1.0])
+LEVEL_CAMERA_AXES.setflags(write=False)
+
+
+def rotation_x(angle_rad: float) -> np.ndarray:
+    """Right-handed rotation about X by ``angle_rad``: (3, 3) float64."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rotation_y(angle_rad: float) -> np.ndarray:
+    """Right-handed rotation about Y by ``angle_rad``: (3, 3) float64."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def rotation_z(angle_rad: float) -> np.ndarray:
+    """Right-handed rotation about Z by ``angle_rad``: (3, 3) float64."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rotation_from_euler(pitch_rad: float, yaw_rad: float, roll_rad: float) -> np.ndarray:
+    """The paper's Eq. 1, R = Rx(φ) Ry(θ) Rz(ψ), as a (3, 3) float64 matrix.
+
+    >>> R = rotation_from_euler(0.1, 0.2, 0.3)
+    >>> np.allclose(euler_from_rotation(R), (0.1, 0.2, 0.3))
+    True
+    """
+    for name, value in (("pitch_rad", pitch_rad), ("yaw_rad", yaw_rad), ("roll_rad", roll_rad)):
+        if not math.isfinite(value):
+            raise ValueError(f"{name}: expected a finite angle in radians, got {value!r}")
+    return rotation_x(pitch_rad) @ rotation_y(yaw_rad) @ rotation_z(roll_rad)
+
+
+def euler_from_rotation(rotation: np.ndarray) -> tuple[float, float, float]:
+    """Inverse of :func:`rotation_from_euler`: (pitch, yaw, roll) in radians.
+
+    Yaw is in [−π/2, π/2]; pitch and roll in (−π, π]. At yaw = ±π/2 (gimbal lock) only
+    pitch ± roll is defined; roll is then reported as 0.
+    """
+    r = _as_matrix(rotation, (3, 3), "rotation")
+    # R = Rx Ry Rz gives R[0, 2] = sin θ, R[1, 2] = −sin φ cos θ, R[2, 2] = cos φ cos θ,
+    # R[0, 1] = −cos θ sin ψ, R[0, 0] = cos θ cos ψ.
+    sin_yaw = float(np.clip(r[0, 2], -1.0, 1.0))
+    yaw = math.asin(sin_yaw)
+    if abs(sin_yaw) < 1.0 - 1e-12:
+        pitch = math.atan2(-r[1, 2], r[2, 2])
+        roll = math.atan2(-r[0, 1], r[0, 0])
+    else:
+        # cos θ = 0: R[2, 1] = sin(φ ± ψ), R[1, 1] = cos(φ ± ψ); put it all in pitch.
+        pitch = math.atan2(r[2, 1], r[1, 1])
+        roll = 0.0
+    return pitch, yaw, roll
+
+
+def rigid(rotation: np.ndarray, translation) -> np.ndarray:
+    """A (4, 4) float64 rigid matrix from a (3, 3) rotation and a (3,) translation."""
+    m = np.eye(4)
+    m[:3, :3] = _as_matrix(rotation, (3, 3), "rotation")
+    t = np.asarray(translation, dtype=np.float64)
+    if t.shape != (3,):
+        raise ValueError(f"translation: expected shape (3,), got {t.shape}")
+    m[:3, 3] = t
+    return m
+
+
+def validate_rigid(a_from_b, name: str = "transform", tolerance: float = RIGID_TOLERANCE) -> np.ndarray:
+    """Return ``a_from_b`` as a C-contiguous (4, 4) float64 array, or raise ``ValueError``.
+
+    Rigid means: finite; rotation block orthonormal with determinant +1 (max |RᵀR − I| ≤
+    ``tolerance``); last row 0 0 0 1 within ``tolerance``. The error names ``name``.
+    """
+    m = _as_matrix(a_from_b, (4, 4), name)
+    if not np.all(np.isfinite(m)):
+        raise ValueError(f"{name}: expected a finite rigid 4x4 matrix, got non-finite values {m.tolist()}")
+    if np.abs(m[3] - (0.0, 0.0, 0.0, 1.0)).sum() > tolerance:
+        raise ValueError(f"{name}: expected the last row to be 0 0 0 1, got {m[3].tolist()}")
+    r = m[:3, :3]
+    error = float(np.abs(r.T @ r - np.eye(3)).max())
+    det = float(np.linalg.det(r))
+    if error > tolerance or det < 0:
+        raise ValueError(
+            f"{name}: expected a rotation (orthonormal within {tolerance}, determinant +1), "
+            f"got |R^T R - I| = {error:.3g} and det = {det:.6g}"
+        )
+    return np.ascontiguousarray(m)
+
+
+def invert_rigid(a_from_b) -> np.ndarray:
+    """``b_from_a`` from ``a_from_b`` (uses Rᵀ, exact for a rigid matrix)."""
+    m = validate_rigid(a_from_b, "a_from_b")
+    inv = np.eye(4)
+    inv[:3, :3] = m[:3, :3].T
+    inv[:3, 3] = -m[:3, :3].T @ m[:3, 3]
+    return inv
+
+
+def transform_points(a_from_b, points_in_b) -> np.ndarray:
+    """``points_in_a`` (N, 3) float64 from ``points_in_b`` (N, 3) or (3,)."""
+    m = validate_rigid(a_from_b, "a_from_b")
+    p = np.asarray(points_in_b, dtype=np.float64)
+    single = p.shape == (3,)
+    p2 = p.reshape(1, 3) if single else p
+    if p2.ndim != 2 or p2.shape[1] != 3:
+        raise ValueError(f"points: expected shape (N, 3) or (3,), got {p.shape}")
+    out = p2 @ m[:3, :3].T + m[:3, 3]
+    return out[0] if single else out
+
+
+def to_world(joints_in_base, world_from_base) -> np.ndarray:
+    """The paper's Eq. 6: ``joints_in_world = world_from_base @ joints_in_base``; (N, 3) metres.
+
+    >>> to_world(np.zeros((1, 3)), rigid(np.eye(3), [1.0, 2.0, 3.0])).tolist()
+    [[1.0, 2.0, 3.0]]
+    """
+    p = np.asarray(joints_in_base, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"joints_in_base: expected shape (N, 3), got {p.shape}")
+    return transform_points(validate_rigid(world_from_base, "world_from_base"), p)
+
+
+def camera_pose(position_in_world=(0.0, 0.0, 0.0), *, pitch_rad: float = 0.0, yaw_rad: float = 0.0,
+                roll_rad: float = 0.0) -> np.ndarray:
+    """``world_from_camera`` of an OpenCV camera at ``position_in_world`` with the paper's angles.
+
+    Rotation = Rx(pitch) Ry(yaw) Rz(roll) @ LEVEL_CAMERA_AXES (module docstring). With all angles
+    0 the camera is level and looks along world +Z.
+    """
+    return rigid(rotation_from_euler(pitch_rad, yaw_rad, roll_rad) @ LEVEL_CAMERA_AXES, position_in_world)
+
+
+def camera_angles(world_from_camera) -> tuple[float, float, float]:
+    """(pitch, yaw, roll) in radians of a camera pose, the inverse of :func:`camera_pose`."""
+    m = validate_rigid(world_from_camera, "world_from_camera")
+    return euler_from_rotation(m[:3, :3] @ LEVEL_CAMERA_AXES.T)
+
+
+def _as_matrix(value, shape: tuple[int, int], name: str) -> np.ndarray:
+    try:
+        m = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name}: expected a {shape[0]}x{shape[1]} array of numbers, got {type(value).__name__}") from exc
+    if m.shape != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {m.shape}")
+    return m

@@ -1,0 +1,287 @@
+"""NumPy reference of the depth corrector, written from ``docs/correction.md`` alone.
+
+It is the golden model for ``mutualmocap.DepthCorrector``: float64 everywhere, no cleverness,
+vectorised only where that stays obvious. Each block below names the step of the specification
+it implements. It is deliberately independent of the C++ core; do not "fix" it by reading the
+kernel, fix it by reading the specification.
+
+    depth_out, rgb_out = reference_correct(depth_m, K_in, camera_from_base, "mesh", 0.10)
+
+``K_in`` and ``K_out`` are any objects with ``fx, fy, cx, cy, width, height`` (for example
+``mutualmocap.Intrinsics``, or :class:`Pinhole` below).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+NEAR_M = 0.01  # vertices closer than this to the Base camera are not projectable
+GUARD_PX = 4096  # guard band around the output image, in pixels
+SUBPIXEL = 256  # fixed point: 1/256 pixel
+BLOCK_COLUMNS = 64  # the z-buffer visits input rows in blocks of this many columns
+
+
+@dataclass(frozen=True)
+class Pinhole:
+    """Plain intrinsics for tests that do not need the package."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+
+def _k_matrix(K) -> np.ndarray:
+    return np.array([[K.fx, 0.0, K.cx], [0.0, K.fy, K.cy], [0.0, 0.0, 1.0]], dtype=np.float64)
+
+
+def _k_inverse(K) -> np.ndarray:
+    return np.array(
+        [[1.0 / K.fx, 0.0, -K.cx / K.fx], [0.0, 1.0 / K.fy, -K.cy / K.fy], [0.0, 0.0, 1.0]],
+        dtype=np.float64,
+    )
+
+
+def _k_out_times_k_in_inverse(K_in, K_out) -> np.ndarray:
+    """K_out · K_in⁻¹ written out as the specification does (exact I when K_out = K_in)."""
+    sx = K_out.fx / K_in.fx
+    sy = K_out.fy / K_in.fy
+    return np.array(
+        [[sx, 0.0, K_out.cx - K_in.cx * sx], [0.0, sy, K_out.cy - K_in.cy * sy], [0.0, 0.0, 1.0]],
+        dtype=np.float64,
+    )
+
+
+def depth_to_metres(depth, depth_scale_m: float = 0.001) -> np.ndarray:
+    """uint16 depth (units of ``depth_scale_m``) or float depth -> float32 metres, 0 = none."""
+    depth = np.asarray(depth)
+    if depth.dtype == np.uint16:
+        return (depth.astype(np.float64) * depth_scale_m).astype(np.float32)
+    return depth.astype(np.float32)
+
+
+def project_vertices(depth_m, K_in, camera_from_base, K_out):
+    """Step 1. Returns (projectable mask, X, Y int64 fixed point, z' float64), each (H, W)."""
+    depth = np.asarray(depth_m, dtype=np.float64)
+    height, width = depth.shape
+    base_from_camera = np.linalg.inv(np.asarray(camera_from_base, dtype=np.float64))
+    R = base_from_camera[:3, :3]
+    t = base_from_camera[:3, 3]
+
+    H = _k_matrix(K_out) @ (R - np.eye(3)) @ _k_inverse(K_in) + _k_out_times_k_in_inverse(K_in, K_out)
+    e = _k_matrix(K_out) @ t
+
+    v, u = np.mgrid[0:height, 0:width].astype(np.float64)
+    h0 = H[0, 0] * u + H[0, 1] * v + H[0, 2]
+    h1 = H[1, 0] * u + H[1, 1] * v + H[1, 2]
+    h2 = H[2, 0] * u + H[2, 1] * v + H[2, 2]
+
+    has_depth = depth > 0
+    d = np.where(has_depth, depth, 1.0)  # placeholder where there is no depth; masked below
+    den = h2 + e[2] / d
+    z_base = d * h2 + e[2]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        u_base = (h0 + e[0] / d) / den
+        v_base = (h1 + e[1] / d) / den
+
+    projectable = (
+        has_depth
+        & (z_base >= NEAR_M)
+        & (u_base >= -GUARD_PX)
+        & (u_base <= K_out.width + GUARD_PX)
+        & (v_base >= -GUARD_PX)
+        & (v_base <= K_out.height + GUARD_PX)
+    )
+    u_safe = np.where(projectable, u_base, 0.0)
+    v_safe = np.where(projectable, v_base, 0.0)
+    X = np.floor(SUBPIXEL * u_safe + 0.5).astype(np.int64)  # round half up
+    Y = np.floor(SUBPIXEL * v_safe + 0.5).astype(np.int64)
+    return projectable, X, Y, z_base
+
+
+def _visit_order(u, v, is_quad, triangle, width):
+    """Step 3's visiting order as one integer key per candidate (smaller = visited earlier).
+
+    Input rows top to bottom; in a row, blocks of 64 columns left to right; in a block, the
+    points left to right, then the quads left to right, T1 before T2.
+    """
+    blocks_per_row = (width + BLOCK_COLUMNS - 1) // BLOCK_COLUMNS
+    block = u // BLOCK_COLUMNS
+    key = v * blocks_per_row + block
+    key = key * 2 + is_quad
+    key = key * width + u
+    return key * 2 + triangle
+
+
+def _points(projectable, X, Y, z_base, colours, K_out):
+    """Step 2a: every projectable vertex at its nearest pixel. Returns candidate arrays."""
+    v, u = np.nonzero(projectable)
+    px = (X[v, u] + SUBPIXEL // 2) // SUBPIXEL  # floor division: floor((X + 128) / 256)
+    py = (Y[v, u] + SUBPIXEL // 2) // SUBPIXEL
+    inside = (px >= 0) & (px < K_out.width) & (py >= 0) & (py < K_out.height)
+    v, u, px, py = v[inside], u[inside], px[inside], py[inside]
+    order = _visit_order(u, v, 0, 0, projectable.shape[1])
+    return px, py, z_base[v, u], colours[v, u].astype(np.float64), order
+
+
+def _drawn_triangles(depth, projectable, threshold_m):
+    """Step 2b, rules 1-3. Returns the corner pixels (u, v) of each drawn triangle and its
+    (triangle index 0 = T1, 1 = T2), in no particular order."""
+    d = np.asarray(depth, dtype=np.float64)
+    z1, z2, z3, z4 = d[:-1, :-1], d[:-1, 1:], d[1:, :-1], d[1:, 1:]  # a, b, c, d of each quad
+    p1, p2, p3, p4 = (
+        projectable[:-1, :-1],
+        projectable[:-1, 1:],
+        projectable[1:, :-1],
+        projectable[1:, 1:],
+    )
+
+    def close(za, zb):
+        return np.abs(za - zb) <= threshold_m
+
+    all_four = (z1 > 0) & (z2 > 0) & (z3 > 0) & (z4 > 0)
+    paper_test = ~all_four | (close(z1, z4) & close(z2, z3))
+    draw_t1 = p1 & p2 & p4 & close(z1, z2) & close(z2, z4) & close(z4, z1) & paper_test
+    draw_t2 = p1 & p4 & p3 & close(z1, z4) & close(z4, z3) & close(z3, z1) & paper_test
+
+    corners = []
+    for triangle, draw, offsets in (
+        (0, draw_t1, ((0, 0), (1, 0), (1, 1))),  # T1 = (a, b, d); offsets are (du, dv)
+        (1, draw_t2, ((0, 0), (1, 1), (0, 1))),  # T2 = (a, d, c)
+    ):
+        qv, qu = np.nonzero(draw)
+        us = [qu + du for du, _ in offsets]
+        vs = [qv + dv for _, dv in offsets]
+        corners.append((qu, qv, np.full(qu.shape, triangle), us, vs))
+    return corners
+
+
+def _covered(E, top_or_left):
+    return (E > 0) | ((E == 0) & top_or_left)
+
+
+def _rasterise(corners, X, Y, z_base, colours, K_out, width_in, chunk=1 << 20):
+    """Step 2b: rasterise the drawn triangles. Returns candidate arrays."""
+    out = []
+    for qu, qv, triangle, us, vs in corners:
+        if qu.size == 0:
+            continue
+        Xs = [X[vs[i], us[i]] for i in range(3)]
+        Ys = [Y[vs[i], us[i]] for i in range(3)]
+        Zs = [z_base[vs[i], us[i]] for i in range(3)]
+        Cs = [colours[vs[i], us[i]].astype(np.float64) for i in range(3)]
+        order = _visit_order(qu, qv, 1, triangle, width_in)
+
+        A = (Xs[1] - Xs[0]) * (Ys[2] - Ys[0]) - (Ys[1] - Ys[0]) * (Xs[2] - Xs[0])
+        flip = A < 0  # if A < 0, P1 and P2 are swapped
+        for arr in (Xs, Ys, Zs):
+            arr[1], arr[2] = np.where(flip, arr[2], arr[1]), np.where(flip, arr[1], arr[2])
+        Cs[1], Cs[2] = np.where(flip[:, None], Cs[2], Cs[1]), np.where(flip[:, None], Cs[1], Cs[2])
+        A = np.abs(A)
+
+        # bounding box of pixel centres, clipped to the output image
+        x_lo = np.maximum(-(-np.minimum.reduce(Xs) // SUBPIXEL), 0)  # ceil(min X / 256)
+        x_hi = np.minimum(np.maximum.reduce(Xs) // SUBPIXEL, K_out.width - 1)
+        y_lo = np.maximum(-(-np.minimum.reduce(Ys) // SUBPIXEL), 0)
+        y_hi = np.minimum(np.maximum.reduce(Ys) // SUBPIXEL, K_out.height - 1)
+        nx = np.maximum(x_hi - x_lo + 1, 0)
+        ny = np.maximum(y_hi - y_lo + 1, 0)
+        count = np.where(A > 0, nx * ny, 0)  # A = 0 covers nothing
+
+        # one row per (triangle, pixel of its box), a chunk of triangles at a time
+        total = np.cumsum(count)
+        start = 0
+        while start < count.size:
+            stop = np.searchsorted(total, total[start] - count[start] + chunk, side="right")
+            stop = max(stop, start + 1)
+            sel = np.arange(start, stop)
+            start = stop
+            sel = sel[count[sel] > 0]
+            if sel.size == 0:
+                continue
+            tri = np.repeat(sel, count[sel])
+            first = np.cumsum(count[sel]) - count[sel]
+            k = np.arange(tri.size) - np.repeat(first, count[sel])
+            px = x_lo[tri] + k % nx[tri]
+            py = y_lo[tri] + k // nx[tri]
+            sx, sy = SUBPIXEL * px, SUBPIXEL * py
+
+            x0, x1, x2 = (a[tri] for a in Xs)
+            y0, y1, y2 = (a[tri] for a in Ys)
+            w2 = (x1 - x0) * (sy - y0) - (y1 - y0) * (sx - x0)  # E01
+            w0 = (x2 - x1) * (sy - y1) - (y2 - y1) * (sx - x1)  # E12
+            w1 = (x0 - x2) * (sy - y2) - (y0 - y2) * (sx - x2)  # E20
+            top_left_01 = ((y1 == y0) & (x1 > x0)) | (y1 < y0)
+            top_left_12 = ((y2 == y1) & (x2 > x1)) | (y2 < y1)
+            top_left_20 = ((y0 == y2) & (x0 > x2)) | (y0 < y2)
+            inside = _covered(w2, top_left_01) & _covered(w0, top_left_12) & _covered(w1, top_left_20)
+
+            tri, px, py = tri[inside], px[inside], py[inside]
+            w = np.stack([w0[inside], w1[inside], w2[inside]]).astype(np.float64)  # (3, n)
+            z = np.stack([a[tri] for a in Zs])  # (3, n)
+            c = np.stack([a[tri] for a in Cs])  # (3, n, 3)
+            s = w / z
+            depth = A[tri] / s.sum(axis=0)
+            colour = (s[:, :, None] * c).sum(axis=0) / s.sum(axis=0)[:, None]
+            # exactly vertex i where the two other weights are 0
+            for i in range(3):
+                at_vertex = (w[(i + 1) % 3] == 0) & (w[(i + 2) % 3] == 0)
+                depth = np.where(at_vertex, z[i], depth)
+                colour = np.where(at_vertex[:, None], c[i], colour)
+            out.append((px, py, depth, colour, order[tri]))
+    return out
+
+
+def reference_correct(
+    depth_m,
+    K_in,
+    camera_from_base,
+    fill: str,
+    threshold_m: float,
+    K_out=None,
+    rgb=None,
+    depth_scale_m: float = 0.001,
+):
+    """Re-render ``depth_m`` from the Base camera, as ``docs/correction.md`` specifies.
+
+    depth_m: (H, W) float depth in metres (0 = none), or uint16 in units of ``depth_scale_m``.
+    camera_from_base: 4×4; points move as points_in_base = inv(camera_from_base) @ points_in_camera.
+    fill: "splat" (points only) or "mesh" (points and thresholded triangles).
+    Returns (depth float32 (H_out, W_out), rgb uint8 (H_out, W_out, 3) or None).
+    """
+    if fill not in ("splat", "mesh"):
+        raise ValueError(f"fill must be 'splat' or 'mesh', got {fill!r}")
+    K_out = K_in if K_out is None else K_out
+    depth = depth_to_metres(depth_m, depth_scale_m)
+    if depth.shape != (K_in.height, K_in.width):
+        raise ValueError(f"depth shape {depth.shape} != ({K_in.height}, {K_in.width})")
+    colours = np.zeros(depth.shape + (3,), np.uint8) if rgb is None else np.asarray(rgb, np.uint8)
+
+    projectable, X, Y, z_base = project_vertices(depth, K_in, camera_from_base, K_out)
+    candidates = [_points(projectable, X, Y, z_base, colours, K_out)]
+    if fill == "mesh":
+        corners = _drawn_triangles(depth, projectable, threshold_m)
+        candidates += _rasterise(corners, X, Y, z_base, colours, K_out, depth.shape[1])
+
+    px, py, z, colour, order = (np.concatenate(parts) for parts in zip(*candidates))
+
+    # Step 3: strictly-smaller replacement in visiting order keeps, per pixel, the smallest
+    # depth and, among equal depths, the candidate visited first.
+    pixel = py * K_out.width + px
+    ranked = np.lexsort((order, z, pixel))  # by pixel, then depth, then visiting order
+    first_of_pixel = np.ones(ranked.size, bool)
+    first_of_pixel[1:] = pixel[ranked][1:] != pixel[ranked][:-1]
+    winners = ranked[first_of_pixel]
+
+    depth_out = np.zeros((K_out.height, K_out.width), np.float32)
+    depth_out.flat[pixel[winners]] = z[winners]
+    rgb_out = None
+    if rgb is not None:
+        rgb_out = np.zeros((K_out.height, K_out.width, 3), np.uint8)
+        rounded = np.clip(np.floor(colour[winners] + 0.5), 0, 255).astype(np.uint8)
+        rgb_out.reshape(-1, 3)[pixel[winners]] = rounded
+    return depth_out, rgb_out
