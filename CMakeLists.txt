@@ -30,7 +30,7 @@ find_package(Threads REQUIRED)
 target_link_libraries(mutualmocap_core PUBLIC Threads::Threads)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(mutualmocap_core PRIVATE -Wall -Wextra -Wpedantic
-    $<$<CONFIG:Release>:-O3 -fno-math-errno -fno-trapping-math>)
+    -ffp-contract=off $<$<CONFIG:Release>:-O3 -fno-math-errno -fno-trapping-math>)
 endif()
 
 if(MUTUALMOCAP_BUILD_PYTHON)

@@ -39,28 +39,34 @@ GUARD_BAND_PX = 4096.0
 
 @njit(cache=False)
 def splat(depth, k_in, k_out, base_from_camera, out):  # pragma: no cover - numba
-    """Point splatting with a z-buffer. depth (H, W) f32 m; k_in, k_out (4,) f64; out (Ho, Wo) f32."""
+    """Point splatting with a z-buffer.
+
+    depth (H, W) f32 metres; k_in, k_out (4,) f64; base_from_camera (4, 4) f64; out (Ho, Wo) f32.
+    """
     height, width = depth.shape
     out_h, out_w = out.shape
     fx, fy, cx, cy = k_in[0], k_in[1], k_in[2], k_in[3]
     fxo, fyo, cxo, cyo = k_out[0], k_out[1], k_out[2], k_out[3]
     m = base_from_camera
+    inv_fx = 1.0 / fx
+    inv_fy = 1.0 / fy
     out[:, :] = 0.0
     for v in range(height):
-        yn = (v - cy) / fy
+        yn = (v - cy) * inv_fy
         for u in range(width):
             d = depth[v, u]
             if d <= 0.0:
                 continue
-            x = (u - cx) / fx * d
+            x = (u - cx) * inv_fx * d
             y = yn * d
             zb = m[2, 0] * x + m[2, 1] * y + m[2, 2] * d + m[2, 3]
             if zb < NEAR_M:
                 continue
+            inv_z = 1.0 / zb
             xb = m[0, 0] * x + m[0, 1] * y + m[0, 2] * d + m[0, 3]
             yb = m[1, 0] * x + m[1, 1] * y + m[1, 2] * d + m[1, 3]
-            ub = fxo * xb / zb + cxo + 0.5
-            vb = fyo * yb / zb + cyo + 0.5
+            ub = fxo * xb * inv_z + cxo + 0.5
+            vb = fyo * yb * inv_z + cyo + 0.5
             if ub < 0.0 or vb < 0.0 or ub >= out_w or vb >= out_h:
                 continue
             iu = int(ub)
@@ -76,18 +82,19 @@ def mesh_scratch(shape):
     return (
         np.empty((height, width), np.float64),  # u in the base image
         np.empty((height, width), np.float64),  # v in the base image
-        np.empty((height, width), np.float64),  # depth in the base camera
+        np.empty((height, width), np.float64),  # 1 / depth in the base camera
         np.empty((height, width), np.bool_),  # projectable
     )
 
 
-@njit(cache=False, inline="always")
-def _triangle(out, x0, y0, z0, x1, y1, z1, x2, y2, z2):  # pragma: no cover - numba
+@njit(cache=False)
+def _triangle(out, x0, y0, iz0, x1, y1, iz1, x2, y2, iz2):  # pragma: no cover - numba
+    # (x, y): vertex position in the output image, pixels; iz: 1 / its depth.
     area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
     if area == 0.0:
         return
     if area < 0.0:
-        x1, y1, z1, x2, y2, z2 = x2, y2, z2, x1, y1, z1
+        x1, y1, iz1, x2, y2, iz2 = x2, y2, iz2, x1, y1, iz1
         area = -area
     out_h, out_w = out.shape
     u_min = max(int(math.ceil(min(x0, x1, x2))), 0)
@@ -96,9 +103,6 @@ def _triangle(out, x0, y0, z0, x1, y1, z1, x2, y2, z2):  # pragma: no cover - nu
     v_max = min(int(math.floor(max(y0, y1, y2))), out_h - 1)
     if u_min > u_max or v_min > v_max:
         return
-    iz0 = 1.0 / z0
-    iz1 = 1.0 / z1
-    iz2 = 1.0 / z2
     # Edge functions w_i(p), linear in p: w0 = E12, w1 = E20, w2 = E01; w0 + w1 + w2 = area.
     # Each row starts from its exact value and steps by the u coefficient.
     a0 = -(y2 - y1)
@@ -120,42 +124,46 @@ def _triangle(out, x0, y0, z0, x1, y1, z1, x2, y2, z2):  # pragma: no cover - nu
 
 
 @njit(cache=False)
-def mesh(depth, k_in, k_out, base_from_camera, threshold_m, out, ub, vb, zb, ok):  # pragma: no cover
+def mesh(depth, k_in, k_out, base_from_camera, threshold_m, out, ub, vb, izb,
+         ok):  # pragma: no cover - numba
     """Mesh hole filling: points plus thresholded quad triangles, z-buffered.
 
     depth (H, W) f32 metres; k_in, k_out (4,) f64; base_from_camera (4, 4) f64; threshold_m
-    metres; out (Ho, Wo) f32; ub, vb, zb, ok: scratch from :func:`mesh_scratch`.
+    metres; out (Ho, Wo) f32; ub, vb, izb, ok: scratch from :func:`mesh_scratch`.
     """
     height, width = depth.shape
     out_h, out_w = out.shape
     fx, fy, cx, cy = k_in[0], k_in[1], k_in[2], k_in[3]
     fxo, fyo, cxo, cyo = k_out[0], k_out[1], k_out[2], k_out[3]
     m = base_from_camera
+    inv_fx = 1.0 / fx
+    inv_fy = 1.0 / fy
     out[:, :] = 0.0
     # Vertices, and the points.
     for v in range(height):
-        yn = (v - cy) / fy
+        yn = (v - cy) * inv_fy
         for u in range(width):
             d = depth[v, u]
             ok[v, u] = False
             if d <= 0.0:
                 continue
-            x = (u - cx) / fx * d
+            x = (u - cx) * inv_fx * d
             y = yn * d
             z = m[2, 0] * x + m[2, 1] * y + m[2, 2] * d + m[2, 3]
             if z < NEAR_M:
                 continue
+            inv_z = 1.0 / z
             xb = m[0, 0] * x + m[0, 1] * y + m[0, 2] * d + m[0, 3]
             yb = m[1, 0] * x + m[1, 1] * y + m[1, 2] * d + m[1, 3]
-            pu = fxo * xb / z + cxo
-            pv = fyo * yb / z + cyo
+            pu = fxo * xb * inv_z + cxo
+            pv = fyo * yb * inv_z + cyo
             if pu < -GUARD_BAND_PX or pv < -GUARD_BAND_PX:
                 continue
             if pu > out_w + GUARD_BAND_PX or pv > out_h + GUARD_BAND_PX:
                 continue
             ub[v, u] = pu
             vb[v, u] = pv
-            zb[v, u] = z
+            izb[v, u] = inv_z
             ok[v, u] = True
             if -0.5 <= pu < out_w - 0.5 and -0.5 <= pv < out_h - 0.5:
                 iu = int(pu + 0.5)
@@ -177,9 +185,18 @@ def mesh(depth, k_in, k_out, base_from_camera, threshold_m, out, ub, vb, zb, ok)
             if zbb > 0.0 and zc > 0.0 and abs(zbb - zc) > th:
                 continue
             if ob and abs(za - zbb) <= th and abs(zbb - zd) <= th:
-                _triangle(out, ub[v, u], vb[v, u], zb[v, u], ub[v, u + 1], vb[v, u + 1],
-                          zb[v, u + 1], ub[v + 1, u + 1], vb[v + 1, u + 1], zb[v + 1, u + 1])
+                _triangle(out, ub[v, u], vb[v, u], izb[v, u], ub[v, u + 1], vb[v, u + 1],
+                          izb[v, u + 1], ub[v + 1, u + 1], vb[v + 1, u + 1], izb[v + 1, u + 1])
             if oc and abs(zd - zc) <= th and abs(za - zc) <= th:
-                _triangle(out, ub[v, u], vb[v, u], zb[v, u], ub[v + 1, u + 1],
-                          vb[v + 1, u + 1], zb[v + 1, u + 1], ub[v + 1, u], vb[v + 1, u],
-                          zb[v + 1, u])
+                _triangle(out, ub[v, u], vb[v, u], izb[v, u], ub[v + 1, u + 1],
+                          vb[v + 1, u + 1], izb[v + 1, u + 1], ub[v + 1, u], vb[v + 1, u],
+                          izb[v + 1, u])
+
+
+@njit(cache=False, nogil=True)
+def spin(iterations):  # pragma: no cover - numba
+    """A GIL-free arithmetic loop, to measure how well two threads run at once on this machine."""
+    total = 0.0
+    for i in range(iterations):
+        total += (i * 0.5) % 3.1
+    return total

@@ -1,14 +1,19 @@
 """NumPy reference of the depth corrector, written from ``docs/correction.md`` alone.
 
-It is the golden model for ``mutualmocap.DepthCorrector``: float64 everywhere, no cleverness,
-vectorised only where that stays obvious. Each block below names the step of the specification
-it implements. It is deliberately independent of the C++ core; do not "fix" it by reading the
-kernel, fix it by reading the specification.
+It is the golden model for ``mutualmocap.DepthCorrector``: float64 throughout, no cleverness,
+vectorised only where that stays obvious (the vertex step, the points, and the triangles, each
+expanded to the pixels of its bounding box). It is deliberately independent of the C++ core;
+fix it by reading the specification, never by reading the kernel.
 
     depth_out, rgb_out = reference_correct(depth_m, K_in, camera_from_base, "mesh", 0.10)
 
 ``K_in`` and ``K_out`` are any objects with ``fx, fy, cx, cy, width, height`` (for example
 ``mutualmocap.Intrinsics``, or :class:`Pinhole` below).
+
+The specification lets the kernel evaluate the projection in float32. Two switches give the
+answers that this latitude also allows, for tests that compare pixel by pixel: ``other_way``
+(a projected position within float32 error of a 1/256-pixel rounding boundary rounds to the
+other side) and ``ties_other_way`` (of two depths closer than float32 resolves, the second wins).
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ NEAR_M = 0.01  # vertices closer than this to the Base camera are not projectabl
 GUARD_PX = 4096  # guard band around the output image, in pixels
 SUBPIXEL = 256  # fixed point: 1/256 pixel
 BLOCK_COLUMNS = 64  # the z-buffer visits input rows in blocks of this many columns
+THRESHOLD_ALLOWANCE_M = 1e-6  # depth differences within th + 1 µm count as within th
 
 
 @dataclass(frozen=True)
@@ -64,15 +70,40 @@ def depth_to_metres(depth, depth_scale_m: float = 0.001) -> np.ndarray:
     return depth.astype(np.float32)
 
 
-def project_vertices(depth_m, K_in, camera_from_base, K_out):
-    """Step 1. Returns (projectable mask, X, Y int64 fixed point, z' float64), each (H, W)."""
+FLOAT32_ULPS = 8  # the kernel's float32 vertex step is within this many ulps of its terms
+FLOAT32_TIE = 2.0**-20  # depths closer than this (relative) may compare either way in float32
+
+
+def _snap(coordinate_px, error_px, other_way):
+    """X = round_half_up(256 · coordinate). With ``other_way``, a coordinate that lies within
+    ``error_px`` of a rounding boundary is rounded to the other side of that boundary: the
+    answer that the kernel's float32 evaluation may legitimately give instead."""
+    scaled = SUBPIXEL * coordinate_px + 0.5
+    fixed = np.floor(scaled)
+    if other_way:
+        above = scaled - fixed  # how far above the boundary at `fixed`, in [0, 1)
+        margin = SUBPIXEL * error_px
+        fixed = np.where(
+            above <= margin, fixed - 1, np.where(1 - above <= margin, fixed + 1, fixed)
+        )
+    return fixed.astype(np.int64)
+
+
+def project_vertices(depth_m, K_in, camera_from_base, K_out, other_way=False):
+    """Step 1. Returns (projectable mask, X, Y int64 fixed point, z' float64), each (H, W).
+
+    ``other_way``: see :func:`_snap`; the error bound is FLOAT32_ULPS float32 roundings of the
+    magnitudes that enter u' = (h0 + e0/d) / (h2 + e2/d) (and v' alike).
+    """
     depth = np.asarray(depth_m, dtype=np.float64)
     height, width = depth.shape
     base_from_camera = np.linalg.inv(np.asarray(camera_from_base, dtype=np.float64))
     R = base_from_camera[:3, :3]
     t = base_from_camera[:3, 3]
 
-    H = _k_matrix(K_out) @ (R - np.eye(3)) @ _k_inverse(K_in) + _k_out_times_k_in_inverse(K_in, K_out)
+    H = _k_matrix(K_out) @ (R - np.eye(3)) @ _k_inverse(K_in) + _k_out_times_k_in_inverse(
+        K_in, K_out
+    )
     e = _k_matrix(K_out) @ t
 
     v, u = np.mgrid[0:height, 0:width].astype(np.float64)
@@ -98,8 +129,17 @@ def project_vertices(depth_m, K_in, camera_from_base, K_out):
     )
     u_safe = np.where(projectable, u_base, 0.0)
     v_safe = np.where(projectable, v_base, 0.0)
-    X = np.floor(SUBPIXEL * u_safe + 0.5).astype(np.int64)  # round half up
-    Y = np.floor(SUBPIXEL * v_safe + 0.5).astype(np.int64)
+    den_safe = np.where(projectable, np.abs(den), 1.0)
+
+    def float32_error(row, coordinate):
+        numerator = (
+            np.abs(H[row, 0] * u) + np.abs(H[row, 1] * v) + abs(H[row, 2]) + np.abs(e[row] / d)
+        )
+        denominator = np.abs(H[2, 0] * u) + np.abs(H[2, 1] * v) + abs(H[2, 2]) + np.abs(e[2] / d)
+        return FLOAT32_ULPS * 2.0**-24 * (numerator + np.abs(coordinate) * denominator) / den_safe
+
+    X = _snap(u_safe, float32_error(0, u_safe), other_way)
+    Y = _snap(v_safe, float32_error(1, v_safe), other_way)
     return projectable, X, Y, z_base
 
 
@@ -129,8 +169,8 @@ def _points(projectable, X, Y, z_base, colours, K_out):
 
 
 def _drawn_triangles(depth, projectable, threshold_m):
-    """Step 2b, rules 1-3. Returns the corner pixels (u, v) of each drawn triangle and its
-    (triangle index 0 = T1, 1 = T2), in no particular order."""
+    """Step 2b, rules 1-3. For T1 and T2 in turn: (quad u, quad v, triangle index 0 = T1 or
+    1 = T2, [u of its corners P0, P1, P2], [v of its corners]) of every drawn triangle."""
     d = np.asarray(depth, dtype=np.float64)
     z1, z2, z3, z4 = d[:-1, :-1], d[:-1, 1:], d[1:, :-1], d[1:, 1:]  # a, b, c, d of each quad
     p1, p2, p3, p4 = (
@@ -141,7 +181,7 @@ def _drawn_triangles(depth, projectable, threshold_m):
     )
 
     def close(za, zb):
-        return np.abs(za - zb) <= threshold_m
+        return np.abs(za - zb) <= threshold_m + THRESHOLD_ALLOWANCE_M
 
     all_four = (z1 > 0) & (z2 > 0) & (z3 > 0) & (z4 > 0)
     paper_test = ~all_four | (close(z1, z4) & close(z2, z3))
@@ -218,7 +258,9 @@ def _rasterise(corners, X, Y, z_base, colours, K_out, width_in, chunk=1 << 20):
             top_left_01 = ((y1 == y0) & (x1 > x0)) | (y1 < y0)
             top_left_12 = ((y2 == y1) & (x2 > x1)) | (y2 < y1)
             top_left_20 = ((y0 == y2) & (x0 > x2)) | (y0 < y2)
-            inside = _covered(w2, top_left_01) & _covered(w0, top_left_12) & _covered(w1, top_left_20)
+            inside = (
+                _covered(w2, top_left_01) & _covered(w0, top_left_12) & _covered(w1, top_left_20)
+            )
 
             tri, px, py = tri[inside], px[inside], py[inside]
             w = np.stack([w0[inside], w1[inside], w2[inside]]).astype(np.float64)  # (3, n)
@@ -245,12 +287,21 @@ def reference_correct(
     K_out=None,
     rgb=None,
     depth_scale_m: float = 0.001,
+    other_way: bool = False,
+    ties_other_way: bool = False,
 ):
     """Re-render ``depth_m`` from the Base camera, as ``docs/correction.md`` specifies.
 
     depth_m: (H, W) float depth in metres (0 = none), or uint16 in units of ``depth_scale_m``.
     camera_from_base: 4×4; points move as points_in_base = inv(camera_from_base) @ points_in_camera.
     fill: "splat" (points only) or "mesh" (points and thresholded triangles).
+    other_way: round every projected coordinate that float32 evaluation could put on the
+        other side of a 1/256-pixel rounding boundary to that other side (see :func:`_snap`);
+        a pixel where the kernel matches this variant but not the plain one is explained by
+        the latitude the specification gives the kernel ("evaluated in float32").
+    ties_other_way: where the two nearest candidates of a pixel are within float32 resolution
+        of each other (FLOAT32_TIE), keep the second instead: float32 depths may order them
+        either way, and their colours can differ.
     Returns (depth float32 (H_out, W_out), rgb uint8 (H_out, W_out, 3) or None).
     """
     if fill not in ("splat", "mesh"):
@@ -261,21 +312,23 @@ def reference_correct(
         raise ValueError(f"depth shape {depth.shape} != ({K_in.height}, {K_in.width})")
     colours = np.zeros(depth.shape + (3,), np.uint8) if rgb is None else np.asarray(rgb, np.uint8)
 
-    projectable, X, Y, z_base = project_vertices(depth, K_in, camera_from_base, K_out)
-    candidates = [_points(projectable, X, Y, z_base, colours, K_out)]
+    projectable, X, Y, z_base = project_vertices(depth, K_in, camera_from_base, K_out, other_way)
+    point_candidates = _points(projectable, X, Y, z_base, colours, K_out)
+    pixel, z, colour = _z_buffer([point_candidates], K_out, ties_other_way)
     if fill == "mesh":
+        # Triangles first; points only fill the pixels that no triangle covers.
         corners = _drawn_triangles(depth, projectable, threshold_m)
-        candidates += _rasterise(corners, X, Y, z_base, colours, K_out, depth.shape[1])
-
-    px, py, z, colour, order = (np.concatenate(parts) for parts in zip(*candidates))
-
-    # Step 3: strictly-smaller replacement in visiting order keeps, per pixel, the smallest
-    # depth and, among equal depths, the candidate visited first.
-    pixel = py * K_out.width + px
-    ranked = np.lexsort((order, z, pixel))  # by pixel, then depth, then visiting order
-    first_of_pixel = np.ones(ranked.size, bool)
-    first_of_pixel[1:] = pixel[ranked][1:] != pixel[ranked][:-1]
-    winners = ranked[first_of_pixel]
+        triangle_candidates = _rasterise(corners, X, Y, z_base, colours, K_out, depth.shape[1])
+        t_pixel, t_z, t_colour = _z_buffer(triangle_candidates, K_out, ties_other_way)
+        # A point takes a pixel a triangle holds only if nearer by more than the threshold.
+        held = np.full(K_out.width * K_out.height, np.inf)
+        held[t_pixel] = t_z
+        point_wins = z < held[pixel] - (threshold_m + THRESHOLD_ALLOWANCE_M)
+        triangle_kept = ~np.isin(t_pixel, pixel[point_wins])
+        pixel = np.concatenate([t_pixel[triangle_kept], pixel[point_wins]])
+        z = np.concatenate([t_z[triangle_kept], z[point_wins]])
+        colour = np.concatenate([t_colour[triangle_kept], colour[point_wins]])
+    winners = np.arange(pixel.size)
 
     depth_out = np.zeros((K_out.height, K_out.width), np.float32)
     depth_out.flat[pixel[winners]] = z[winners]
@@ -285,3 +338,30 @@ def reference_correct(
         rounded = np.clip(np.floor(colour[winners] + 0.5), 0, 255).astype(np.uint8)
         rgb_out.reshape(-1, 3)[pixel[winners]] = rounded
     return depth_out, rgb_out
+
+
+def _z_buffer(candidates, K_out, ties_other_way):
+    """Step 3 over one pass of candidates: per pixel the smallest depth and, among equal
+    depths, the candidate visited first. Returns (pixel index, z, colour) of the winners."""
+    if not candidates:
+        return np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3))
+    px, py, z, colour, order = (np.concatenate(parts) for parts in zip(*candidates))
+
+    # Step 3: strictly-smaller replacement in visiting order keeps, per pixel, the smallest
+    # depth and, among equal depths, the candidate visited first.
+    pixel = py * K_out.width + px
+    ranked = np.lexsort((order, z, pixel))  # by pixel, then depth, then visiting order
+    first_of_pixel = np.ones(ranked.size, bool)
+    first_of_pixel[1:] = pixel[ranked][1:] != pixel[ranked][:-1]
+    winners = ranked[first_of_pixel]
+    if ties_other_way:
+        second = np.nonzero(first_of_pixel)[0] + 1  # where each pixel's runner-up would be
+        has_second = second < ranked.size
+        has_second[has_second] = ~first_of_pixel[second[has_second]]
+        runner_up = ranked[second[has_second]]
+        near = z[runner_up] - z[winners[has_second]] <= FLOAT32_TIE * z[winners[has_second]]
+        swapped = winners[has_second]
+        swapped[near] = runner_up[near]
+        winners[has_second] = swapped
+
+    return pixel[winners], z[winners], colour[winners]

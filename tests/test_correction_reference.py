@@ -1,8 +1,12 @@
 """mutualmocap.DepthCorrector against the NumPy reference of docs/correction.md.
 
 Agreement means: exactly the same set of empty (0) pixels, depth within 1 mm where both have
-one, and colour within 1 level where both have a pixel. Every failure says how many pixels
-disagree and where.
+one, and colour within 1 level where both have a pixel. The specification lets the kernel
+evaluate the projection in float32, so where that may legitimately round a projected position
+to the neighbouring 1/256 pixel, or order two depths closer than float32 resolves, the answer
+of that variant of the reference is accepted too, pixel by pixel (``other_way`` and
+``ties_other_way`` of ``reference_correct``). Every failure says how many pixels disagree and
+where.
 
 The first group of tests checks the reference itself against closed-form answers, so they run
 without the compiled package.
@@ -17,7 +21,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # works under any pytest import mode
-from reference_correction import Pinhole, reference_correct  # noqa: E402
+from reference_correction import Pinhole, reference_correct
 
 try:
     import mutualmocap as mm
@@ -52,8 +56,14 @@ def pinhole(width, height, rng=None, focal_scale=0.9):
 
 def half_resolution(K):
     """The same camera at half the resolution (pixel centres at integers, as OpenCV)."""
-    return Pinhole(K.fx / 2, K.fy / 2, (K.cx + 0.5) / 2 - 0.5, (K.cy + 0.5) / 2 - 0.5,
-                   K.width // 2, K.height // 2)
+    return Pinhole(
+        K.fx / 2,
+        K.fy / 2,
+        (K.cx + 0.5) / 2 - 0.5,
+        (K.cy + 0.5) / 2 - 0.5,
+        K.width // 2,
+        K.height // 2,
+    )
 
 
 def rotation(axis, angle_rad):
@@ -64,9 +74,9 @@ def rotation(axis, angle_rad):
     return np.eye(3) + np.sin(angle_rad) * cross + (1 - np.cos(angle_rad)) * cross @ cross
 
 
-def rigid(R=np.eye(3), t=(0.0, 0.0, 0.0)):
+def rigid(R=None, t=(0.0, 0.0, 0.0)):
     T = np.eye(4)
-    T[:3, :3] = R
+    T[:3, :3] = np.eye(3) if R is None else R
     T[:3, 3] = t
     return T
 
@@ -79,8 +89,22 @@ def random_pose(rng, max_angle_deg=40.0, max_translation_m=0.5):
 
 
 def random_depth(rng, width, height):
-    """A smooth surface (slope under 3 cm per pixel, so far below the 10 cm threshold) with
-    objects in front of and behind it (steps of 0.3 to 1.2 m) and holes."""
+    """A smooth surface (neighbours under 9 cm apart) with objects in front of and behind it
+    (steps of 0.3 to 1.2 m) and holes, redrawn until no two neighbours (diagonals included)
+    differ by within 5 mm of the 10 cm threshold, so that no test hangs on a rounding."""
+    while True:
+        depth = _random_depth_once(rng, width, height)
+        d = depth.astype(np.float64)
+        pairs = [(d[:, :-1], d[:, 1:]), (d[:-1, :], d[1:, :]), (d[:-1, :-1], d[1:, 1:]),
+                 (d[:-1, 1:], d[1:, :-1])]  # fmt: skip
+        if not any(
+            ((a > 0) & (b > 0) & (np.abs(np.abs(a - b) - THRESHOLD_M) < 0.005)).any()
+            for a, b in pairs
+        ):
+            return depth
+
+
+def _random_depth_once(rng, width, height):
     v, u = np.mgrid[0:height, 0:width].astype(np.float64)
     depth = rng.uniform(1.2, 3.0) + rng.uniform(-0.006, 0.006) * u + rng.uniform(-0.006, 0.006) * v
     for _ in range(3):
@@ -88,15 +112,18 @@ def random_depth(rng, width, height):
         angle = rng.uniform(0, np.pi)
         phase = rng.uniform(0, 2 * np.pi)
         amplitude = rng.uniform(0.0, 0.08)
-        depth += amplitude * np.sin(2 * np.pi * (u * np.cos(angle) + v * np.sin(angle)) / wavelength + phase)
+        along = u * np.cos(angle) + v * np.sin(angle)
+        depth += amplitude * np.sin(2 * np.pi * along / wavelength + phase)
     for _ in range(rng.integers(1, 4)):  # depth edges
         step = rng.uniform(0.3, 1.2) * rng.choice([-1.0, 1.0])
         if rng.random() < 0.5:  # a disc
-            cu, cv, radius = rng.uniform(0, width), rng.uniform(0, height), rng.uniform(3, width / 2)
+            cu, cv = rng.uniform(0, width), rng.uniform(0, height)
+            radius = rng.uniform(3, width / 2)
             region = (u - cu) ** 2 + (v - cv) ** 2 < radius**2
         else:  # a half plane
             a = rng.uniform(0, 2 * np.pi)
-            region = (u - width / 2) * np.cos(a) + (v - height / 2) * np.sin(a) > rng.uniform(-10, 10)
+            offset = rng.uniform(-10, 10)
+            region = (u - width / 2) * np.cos(a) + (v - height / 2) * np.sin(a) > offset
         depth = np.where(region, np.maximum(depth + step, 0.5), depth)
     depth[rng.random(depth.shape) < rng.uniform(0.0, 0.08)] = 0  # dropouts
     u0, v0 = rng.integers(0, width), rng.integers(0, height)  # a missing patch
@@ -128,40 +155,46 @@ def _where(mask, limit=8):
     return listed + (", ..." if rows.size > limit else "")
 
 
-def disagreements(depth, ref_depth, rgb=None, ref_rgb=None, label=""):
-    """Describe every way ``depth``/``rgb`` (the core) differ from the reference; '' if none."""
-    problems = []
-    if depth.shape != ref_depth.shape:
-        return f"{label}: shape {depth.shape} != reference {ref_depth.shape}"
-    depth = depth.astype(np.float64)
-    ref_depth = ref_depth.astype(np.float64)
-    core_only_hole = (depth == 0) & (ref_depth > 0)
-    ref_only_hole = (depth > 0) & (ref_depth == 0)
-    if core_only_hole.any():
-        problems.append(f"{core_only_hole.sum()} pixels empty in the core but not in the "
-                        f"reference at (row,col) {_where(core_only_hole)}")
-    if ref_only_hole.any():
-        problems.append(f"{ref_only_hole.sum()} pixels filled by the core but empty in the "
-                        f"reference at {_where(ref_only_hole)}")
+def _differences(depth, rgb, ref_depth, ref_rgb):
+    """Per-pixel masks of the ways the core's output differs from one reference output."""
     both = (depth > 0) & (ref_depth > 0)
     error = np.where(both, np.abs(depth - ref_depth), 0.0)
-    bad_depth = error > DEPTH_TOL_M
-    if bad_depth.any():
-        problems.append(f"{bad_depth.sum()} of {both.sum()} pixels differ in depth by more than "
-                        f"{DEPTH_TOL_M * 1e3:g} mm (max {error.max() * 1e3:.3f} mm) at "
-                        f"{_where(bad_depth)}")
+    masks = {
+        "empty in the core, not in the reference": (depth == 0) & (ref_depth > 0),
+        "filled by the core, empty in the reference": (depth > 0) & (ref_depth == 0),
+        f"depth off by more than {DEPTH_TOL_M * 1e3:g} mm": error > DEPTH_TOL_M,
+    }
     if ref_rgb is not None:
-        if rgb is None:
-            problems.append("no colour image came back")
-        else:
-            colour_error = np.abs(rgb.astype(int) - ref_rgb.astype(int)).max(axis=2)
-            bad_colour = both & (colour_error > COLOUR_TOL)
-            if bad_colour.any():
-                problems.append(f"{bad_colour.sum()} pixels differ in colour by more than "
-                                f"{COLOUR_TOL} (max {colour_error[both].max()}) at {_where(bad_colour)}")
-            not_black = (depth == 0) & (rgb.max(axis=2) > 0)
-            if not_black.any():
-                problems.append(f"{not_black.sum()} empty pixels are not black at {_where(not_black)}")
+        colour_error = np.abs(rgb.astype(int) - ref_rgb.astype(int)).max(axis=2)
+        masks[f"colour off by more than {COLOUR_TOL}"] = both & (colour_error > COLOUR_TOL)
+        masks["empty but not black"] = (depth == 0) & (rgb.max(axis=2) > 0)
+    return masks, error
+
+
+def disagreements(depth, references, rgb=None, label=""):
+    """Describe how the core's ``depth``/``rgb`` differ from the reference; '' if they agree.
+
+    ``references`` is a list of (depth, rgb) pairs: the plain reference first, then variants
+    the specification equally allows to a float32 kernel (see ``other_way`` and
+    ``ties_other_way`` in ``reference_correct``). A pixel agrees if it matches any of them.
+    """
+    depth = np.asarray(depth, np.float64)
+    ref_depth, ref_rgb = references[0]
+    if depth.shape != ref_depth.shape:
+        return f"{label}: shape {depth.shape} != reference {ref_depth.shape}"
+    if ref_rgb is not None and rgb is None:
+        return f"{label}: no colour image came back"
+    agrees_somewhere = np.zeros(depth.shape, bool)
+    for variant_depth, variant_rgb in references:
+        masks, _ = _differences(depth, rgb, np.asarray(variant_depth, np.float64), variant_rgb)
+        agrees_somewhere |= ~np.logical_or.reduce(list(masks.values()))
+    masks, error = _differences(depth, rgb, np.asarray(ref_depth, np.float64), ref_rgb)
+    problems = []
+    for what, mask in masks.items():
+        mask = mask & ~agrees_somewhere
+        if mask.any():
+            detail = f" (max {error[mask].max() * 1e3:.3f} mm)" if "depth" in what else ""
+            problems.append(f"{mask.sum()} pixels {what}{detail} at (row,col) {_where(mask)}")
     if not problems:
         return ""
     return f"{label}: " + "; ".join(problems)
@@ -226,7 +259,9 @@ def test_reference_mesh_of_a_tilted_plane_is_the_plane():
     # at the footprint's border only points cover a pixel: off by up to half a pixel's slope
     assert (np.abs(error) <= 0.5 * slope + 1e-4).all()
     inside = filled.copy()  # inside, a triangle covers every pixel centre and points are nearer
-    inside[1:-1, 1:-1] &= filled[:-2, 1:-1] & filled[2:, 1:-1] & filled[1:-1, :-2] & filled[1:-1, 2:]
+    inside[1:-1, 1:-1] &= (
+        filled[:-2, 1:-1] & filled[2:, 1:-1] & filled[1:-1, :-2] & filled[1:-1, 2:]
+    )
     inside[[0, -1], :] = inside[:, [0, -1]] = False
     assert inside.sum() > 0.4 * filled.size
     snapping = slope / 256 + 2e-5  # the corners moved by up to 1/512 pixel in u and in v
@@ -238,8 +273,17 @@ def intrinsics(K):
     return mm.Intrinsics(fx=K.fx, fy=K.fy, cx=K.cx, cy=K.cy, width=K.width, height=K.height)
 
 
-def run_core(depth, K_in, camera_from_base, fill, K_out=None, rgb=None, threads=1,
-             depth_scale_m=0.001, threshold_m=THRESHOLD_M):
+def run_core(
+    depth,
+    K_in,
+    camera_from_base,
+    fill,
+    K_out=None,
+    rgb=None,
+    threads=1,
+    depth_scale_m=0.001,
+    threshold_m=THRESHOLD_M,
+):
     corrector = mm.DepthCorrector(
         intrinsics(K_in),
         fill=fill,
@@ -256,14 +300,23 @@ def run_core(depth, K_in, camera_from_base, fill, K_out=None, rgb=None, threads=
 
 
 def check(depth, K_in, camera_from_base, fill, K_out=None, rgb=None, label="", **core_kwargs):
-    ref_kwargs = {}
-    if "depth_scale_m" in core_kwargs:
-        ref_kwargs["depth_scale_m"] = core_kwargs["depth_scale_m"]
+    """Run the core and the reference on one scene; '' if they agree, else what differs."""
+    scale = core_kwargs.get("depth_scale_m", 0.001)
+    ref_kwargs = {"K_out": K_out, "rgb": rgb, "depth_scale_m": scale}
     threshold_m = core_kwargs.get("threshold_m", THRESHOLD_M)
-    ref, ref_rgb = reference_correct(depth, K_in, camera_from_base, fill, threshold_m,
-                                     K_out=K_out, rgb=rgb, **ref_kwargs)
-    out, out_rgb = run_core(depth, K_in, camera_from_base, fill, K_out=K_out, rgb=rgb, **core_kwargs)
-    return disagreements(out, ref, out_rgb, ref_rgb, label=f"{label} fill={fill}")
+    references = [
+        reference_correct(depth, K_in, camera_from_base, fill, threshold_m, **ref_kwargs),
+        reference_correct(
+            depth, K_in, camera_from_base, fill, threshold_m, other_way=True, **ref_kwargs
+        ),
+        reference_correct(
+            depth, K_in, camera_from_base, fill, threshold_m, ties_other_way=True, **ref_kwargs
+        ),
+    ]
+    out, out_rgb = run_core(
+        depth, K_in, camera_from_base, fill, K_out=K_out, rgb=rgb, **core_kwargs
+    )
+    return disagreements(out, references, out_rgb, label=f"{label} fill={fill}")
 
 
 RANDOM_CASES = [(64, 48, seed) for seed in range(16)] + [(37, 23, seed) for seed in range(16, 32)]
@@ -280,7 +333,9 @@ def test_random_scenes_match_reference(fill):
         pose = random_pose(rng)
         failures.append(check(depth, K, pose, fill, label=f"seed={seed} {width}x{height}"))
     failures = [f for f in failures if f]
-    assert not failures, f"{len(failures)} of {len(RANDOM_CASES)} scenes disagree:\n" + "\n".join(failures)
+    assert not failures, f"{len(failures)} of {len(RANDOM_CASES)} scenes disagree:\n" + "\n".join(
+        failures
+    )
 
 
 def analytic_scenes():
@@ -289,26 +344,114 @@ def analytic_scenes():
     v, u = np.mgrid[0:48, 0:64]
     two_planes = np.where((u >= 20) & (u < 44) & (v >= 10) & (v < 38), 1.5, 3.0).astype(np.float32)
     wall = np.full((48, 64), 2.0, np.float32)
-    yield "tilted plane, rotated", K, tilted, rigid(rotation([0.2, 1.0, 0.1], np.radians(20)), (0.2, -0.05, 0.1))
+    yield (
+        "tilted plane, rotated",
+        K,
+        tilted,
+        rigid(rotation([0.2, 1.0, 0.1], np.radians(20)), (0.2, -0.05, 0.1)),
+    )
     yield "tilted plane, identity", K, tilted, np.eye(4)
     for t in ((0.3, 0.0, 0.0), (0.0, -0.25, 0.0), (0.2, 0.1, -0.4)):
         # occlusion edges: the step of 1.5 m is never meshed; the disoccluded strip stays empty
-        yield f"two planes, base at {t}", K, two_planes, np.linalg.inv(rigid(t=t))
-    yield "two planes, yawed", K, two_planes, np.linalg.inv(rigid(rotation([0, 1, 0], np.radians(25))))
+        yield f"two planes, base_from_camera t={t}", K, two_planes, np.linalg.inv(rigid(t=t))
+    yield (
+        "two planes, yawed",
+        K,
+        two_planes,
+        np.linalg.inv(rigid(rotation([0, 1, 0], np.radians(25)))),
+    )
     yield "roll 30 deg", K, wall, np.linalg.inv(rigid(rotation([0, 0, 1], np.radians(30))))
-    # the base 2.5 m in front of the camera: half of this slanted floor is behind it (NEAR_M)
+    # the base 1.5 m in front of the camera: the near part of this floor is behind it (NEAR_M)
     floor = plane_depth(K, np.array([0.0, 0.8, 0.6]), 1.2)  # 1.2 m at the bottom, 6.6 m at the top
     yield "floor, base 1.5 m ahead", K, floor, np.linalg.inv(rigid(t=(0.0, 0.0, -1.5)))
-    # points just in front of the base project far outside the image (guard band)
-    yield "grazing wall", K, wall, np.linalg.inv(rigid(rotation([0, 1, 0], np.radians(60)), (0.0, 0.0, 0.9)))
+    # seen at a grazing angle: the wall's right edge is behind the base (NEAR_M), and points
+    # just in front of the base land beyond the guard band or thousands of pixels away
+    leaning_wall = plane_depth(K, np.array([0.0, 0.2, 1.0]), 2.0)
+    grazing = np.linalg.inv(rigid(rotation([0, 1, 0], np.radians(60)), (0.0, 0.0, 0.22)))
+    yield "grazing wall", K, leaning_wall, grazing
+    # the base 1 cm in front of a slightly slanted wall: the vertices with z' >= NEAR_M make
+    # triangles that cover the whole image; those with z' < NEAR_M must not take part
+    slanted = (2.0 + 0.001 * (u - 32)).astype(np.float32)
+    yield "base on the wall", K, slanted, np.linalg.inv(rigid(t=(0.0, 0.0, -1.99)))
 
 
 @pytest.mark.parametrize("fill", FILLS)
 @needs_core
 def test_analytic_scenes_match_reference(fill):
-    failures = [check(depth, K, pose, fill, label=name) for name, K, depth, pose in analytic_scenes()]
+    failures = [
+        check(depth, K, pose, fill, label=name) for name, K, depth, pose in analytic_scenes()
+    ]
     failures = [f for f in failures if f]
     assert not failures, "\n".join(failures)
+
+
+@pytest.mark.parametrize("fill", FILLS)
+@needs_core
+def test_guard_band(fill):
+    """One quad: corner a just in front of the base lands thousands of pixels to the left, the
+    others (2 m further, meshed with a 2.5 m threshold) land in the image, so the quad's
+    triangles are long slivers across the image, drawn only while a is inside the guard band."""
+    K = Pinhole(45.0, 45.0, 31.5, 23.5, 64, 48)
+    camera_from_base = np.linalg.inv(rigid(t=(-1.0, 0.0, -1.99)))
+    failures = []
+    for depth_a, a_inside in ((2.002, True), (2.0009, False)):  # u'(a) = -3801, -4188
+        depth = np.zeros((48, 64), np.float32)
+        depth[23:25, 31:33] = 4.0
+        depth[23, 31] = depth_a
+        ref, _ = reference_correct(depth, K, camera_from_base, fill, 2.5)
+        assert ((ref > 0).sum() > 3) == (a_inside and fill == "mesh")  # more than the 3 points
+        failures.append(
+            check(depth, K, camera_from_base, fill, threshold_m=2.5, label=f"d(a)={depth_a}")
+        )
+    failures = [f for f in failures if f]
+    assert not failures, "\n".join(failures)
+
+
+@needs_core
+def test_threshold_is_inclusive():
+    """|dz| <= th meshes: two halves 62.5 mm apart (exact in binary) seen from a yawed base."""
+    K = Pinhole(45.0, 45.0, 31.5, 23.5, 64, 48)
+    depth = np.where(np.arange(64) < 32, 1.0, 1.0625).astype(np.float32)[None, :].repeat(48, 0)
+    camera_from_base = np.linalg.inv(rigid(rotation([0, 1, 0], np.radians(20))))
+    at = reference_correct(depth, K, camera_from_base, "mesh", 0.0625)[0]
+    below = reference_correct(depth, K, camera_from_base, "mesh", 0.0625 - 2**-12)[0]
+    assert (at > 0).sum() > (below > 0).sum()  # the step between the halves is meshed at 0.0625
+    failures = [
+        check(depth, K, camera_from_base, "mesh", threshold_m=th, label=f"threshold {th}")
+        for th in (0.0625, 0.0625 - 2**-12)
+    ]
+    failures = [f for f in failures if f]
+    assert not failures, "\n".join(failures)
+
+
+@pytest.mark.parametrize("fill", FILLS)
+@pytest.mark.parametrize("grid", ["half resolution", "every other pixel"])
+@needs_core
+def test_equal_depths_keep_the_first_candidate(fill, grid):
+    """A fronto-parallel plane under the identity pose, into a coarser image, gives exact ties:
+    "half resolution" sends four points of equal depth to each pixel (u' = u/2 - 1/4); "every
+    other pixel" (u' = u/2) puts the even vertices on pixel centres, where triangles give
+    exactly their depth too. Ties keep the first candidate in the visiting order."""
+    rng = np.random.default_rng(7)
+    K = Pinhole(40.0, 40.0, 31.5, 23.5, 64, 48)
+    K_out = (
+        half_resolution(K)
+        if grid == "half resolution"
+        else Pinhole(20.0, 20.0, 15.75, 11.75, 32, 24)
+    )
+    depth = np.full((48, 64), 2.0, np.float32)
+    rgb = random_rgb(rng, 64, 48)
+    ref, ref_rgb = reference_correct(depth, K, np.eye(4), fill, THRESHOLD_M, K_out, rgb)
+    if grid == "half resolution" and fill == "splat":
+        assert np.array_equal(ref_rgb, rgb[::2, ::2])  # the first of each 2x2 block
+    out, out_rgb = run_core(depth, K, np.eye(4), fill, K_out=K_out, rgb=rgb)
+    assert np.array_equal(out > 0, ref > 0)
+    assert np.abs(out - ref).max() <= DEPTH_TOL_M
+    if grid == "every other pixel" or fill == "splat":  # else the triangles' depths are not exact
+        wrong = (out_rgb != ref_rgb).any(axis=2)
+        assert not wrong.any(), (
+            f"{wrong.sum()} pixels did not keep the first candidate, at {_where(wrong)}"
+        )
 
 
 @pytest.mark.parametrize("fill", FILLS)
@@ -322,10 +465,11 @@ def test_occlusion_edge_is_not_meshed(fill):
     depth = np.where(box, 1.5, 3.0).astype(np.float32)
     camera_from_base = np.linalg.inv(rigid(t=(-0.3, 0.0, 0.0)))
     out, _ = run_core(depth, K, camera_from_base, fill)
-    # box right edge u=43 -> 43 - 45*0.3/1.5 = 34; background u=44 -> 44 - 4.5 = 39.5
-    assert (out[15:33, 36:39] == 0).all()
-    assert np.allclose(out[15:33, 10:33], 1.5, atol=1e-5)
-    assert disagreements(out, reference_correct(depth, K, camera_from_base, fill, THRESHOLD_M)[0]) == ""
+    # the box (u = 20..43) moves by 45 * 0.3 / 1.5 = 9 pixels to u = 11..34, the background
+    # by 4.5 pixels: its first column right of the box, u = 44, lands at 39.5
+    assert (out[10:38, 35:39] == 0).all()
+    assert np.allclose(out[10:38, 11:35], 1.5, atol=1e-5)
+    assert check(depth, K, camera_from_base, fill) == ""
 
 
 @pytest.mark.parametrize("fill", FILLS)
@@ -376,7 +520,9 @@ def test_uint16_depth_matches_reference(fill, depth_scale_m):
         depth_m = random_depth(rng, K.width, K.height)
         depth = np.round(depth_m / depth_scale_m).astype(np.uint16)
         pose = random_pose(rng)
-        failures.append(check(depth, K, pose, fill, depth_scale_m=depth_scale_m, label=f"seed={seed}"))
+        failures.append(
+            check(depth, K, pose, fill, depth_scale_m=depth_scale_m, label=f"seed={seed}")
+        )
     failures = [f for f in failures if f]
     assert not failures, "\n".join(failures)
 
@@ -384,6 +530,7 @@ def test_uint16_depth_matches_reference(fill, depth_scale_m):
 @pytest.mark.parametrize("fill", FILLS)
 @needs_core
 def test_thread_count_does_not_change_output(fill):
+    failures = []
     for seed in range(100, 104):
         rng = np.random.default_rng(seed)
         K = pinhole(150, 97, rng)  # more than two 64-column blocks, rows not a multiple of 4
@@ -394,3 +541,18 @@ def test_thread_count_does_not_change_output(fill):
         four, four_rgb = run_core(depth, K, pose, fill, rgb=rgb, threads=4)
         assert np.array_equal(one, four), f"seed={seed}: {np.sum(one != four)} pixels differ"
         assert np.array_equal(one_rgb, four_rgb), f"seed={seed}: colour differs"
+        failures.append(check(depth, K, pose, fill, rgb=rgb, threads=4, label=f"seed={seed}"))
+    failures = [f for f in failures if f]
+    assert not failures, "\n".join(failures)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf, -0.5])
+@pytest.mark.parametrize("threads", [1, 4])
+@needs_core
+def test_bad_depth_names_the_first_bad_pixel(bad, threads):
+    K = Pinhole(40.0, 40.0, 15.5, 11.5, 32, 24)
+    depth = np.ones((24, 32), np.float32)
+    depth[13, 7] = bad
+    depth[20, 1] = bad
+    with pytest.raises(ValueError, match=r"\b13\b\D+\b7\b"):
+        run_core(depth, K, np.eye(4), "mesh", threads=threads)

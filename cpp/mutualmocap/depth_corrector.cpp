@@ -33,6 +33,7 @@ namespace {
 constexpr int kSubpixelBits = 8;
 constexpr std::int32_t kSubpixel = 1 << kSubpixelBits;
 constexpr float kInfinity = std::numeric_limits<float>::infinity();
+constexpr float kFloatMax = std::numeric_limits<float>::max();
 
 // floor(a / 2^8) for negative a too (arithmetic shift, as GCC, Clang and MSVC implement it).
 inline std::int64_t floor_pixel(std::int64_t fixed) { return fixed >> kSubpixelBits; }
@@ -134,6 +135,247 @@ void draw_triangle(Vertex p0, Vertex p1, Vertex p2, int width, std::int64_t x_be
             }
         }
     }
+}
+
+
+// The per-pixel part of step 1 for one row (docs/correction.md). Restrict pointers and
+// branch-free code (bitwise & and |, selects) so that it vectorises; cloned for AVX2 where the
+// compiler can, chosen at load time.
+struct RowMap {
+    float h00, h10, h20, e0, e1, e2, guard_x, guard_y;
+};
+
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+__attribute__((target_clones("avx2", "default")))
+#endif
+bool transform_row(float* __restrict z_camera, std::int32_t* __restrict xs,
+                   std::int32_t* __restrict ys, float* __restrict zs, float* __restrict izs,
+                   std::uint8_t* __restrict drawable, int width, const RowMap map, float row0,
+                   float row1, float row2) {
+    const float guard_low = -static_cast<float>(DepthCorrector::kGuardBandPx);
+    const float h00 = map.h00, h10 = map.h10, h20 = map.h20;
+    const float e0 = map.e0, e1 = map.e1, e2 = map.e2;
+    const float guard_x = map.guard_x, guard_y = map.guard_y;
+    const float near_m = DepthCorrector::kNearM;
+    int any_bad = 0;
+    for (int u = 0; u < width; ++u) {
+        const float d = z_camera[u];
+        // NaN fails both comparisons; +inf fails the second.
+        const int bad = static_cast<int>(!(d >= 0.0f)) | static_cast<int>(!(d <= kFloatMax));
+        const int has_depth = static_cast<int>(d > 0.0f) & (bad ^ 1);
+        const float ds = has_depth ? d : 1.0f;
+        const float uf = static_cast<float>(u);
+        const float h0 = h00 * uf + row0;
+        const float h1 = h10 * uf + row1;
+        const float h2 = h20 * uf + row2;
+        const float inv_d = 1.0f / ds;
+        const float den = h2 + e2 * inv_d;
+        const float z = ds * h2 + e2;
+        const float inv_den = 1.0f / den;
+        const float x = (h0 + e0 * inv_d) * inv_den;
+        const float y = (h1 + e1 * inv_d) * inv_den;
+        const int ok = has_depth & static_cast<int>(z >= near_m) &
+                       static_cast<int>(x >= guard_low) & static_cast<int>(x <= guard_x) &
+                       static_cast<int>(y >= guard_low) & static_cast<int>(y <= guard_y);
+        const float xc = ok ? x : 0.0f;
+        const float yc = ok ? y : 0.0f;
+        // 256·x is exact in float32 and so is + 0.5 while |x| < 2^15 (the guard band keeps it
+        // under 16384 + 4096), so this is round-half-up of the exact value.
+        xs[u] = static_cast<std::int32_t>(std::floor(xc * kSubpixel + 0.5f));
+        ys[u] = static_cast<std::int32_t>(std::floor(yc * kSubpixel + 0.5f));
+        zs[u] = z;
+        izs[u] = inv_d * inv_den;
+        drawable[u] = static_cast<std::uint8_t>(ok);
+        any_bad |= bad;
+        z_camera[u] = has_depth ? d : 0.0f;
+    }
+    return any_bad != 0;
+}
+
+// Step 2b for a block of quads, vectorised: most quads cover at most a 2x2 window of pixel
+// centres, so each quad's four candidate pixels are tested against both triangles without
+// branches (selects only). Edge functions are evaluated in float on coordinates relative to the
+// window, which are small integers (|.| < 2^10, products < 2^21), so they are exact and equal to
+// the int64 ones of draw_triangle. Quads whose window is larger come back flagged for it.
+struct QuadCandidates {
+    static constexpr int kWindow = 4;  // (0,0), (1,0), (0,1), (1,1)
+    alignas(64) float z[kWindow][DepthCorrector::kBlockColumns];
+    alignas(64) std::int32_t pixel[kWindow][DepthCorrector::kBlockColumns];  // -1 = none
+    // Bit 0: the window is too small for the quad (draw it with draw_triangle); bits 1 and 2:
+    // T1 and T2 pass the depth tests. int32, not bytes: byte stores stop the vectoriser.
+    alignas(64) std::int32_t flags[DepthCorrector::kBlockColumns];
+};
+
+struct QuadInputs {
+    const std::int32_t* xs;
+    const std::int32_t* ys;
+    const float* zs;
+    const float* inv_zs;
+    const float* z_camera;
+    const std::uint8_t* drawable;
+    std::int64_t first;  // index of the first quad's top-left vertex
+    int count;
+    int row_stride;      // input width
+    int base_width;
+    int band_begin;
+    int band_end;
+    float threshold_m;
+};
+
+// One triangle set up for edge tests and depth at the window's pixels. Vertex coordinates are
+// relative to the window's first pixel centre, in 1/256 pixel, as floats. Scalar members only
+// (no arrays), so that the compiler keeps it all in registers and vectorises the quad loop.
+struct WindowTriangle {
+    float e12, e20, e01;                    // edge functions at the first pixel centre
+    float e12_dx, e12_dy, e20_dx, e20_dy, e01_dx, e01_dy;  // their steps per pixel
+    int tl12, tl20, tl01;                   // top-left status in the positive orientation
+    float area;                             // |twice the signed area|
+    float z0, z1, z2, iz0, iz1, iz2;
+};
+
+struct WindowHit {
+    float z;
+    int hit;
+};
+
+inline WindowTriangle window_triangle(float x0, float y0, float x1, float y1, float x2, float y2,
+                                      float z0, float z1, float z2, float iz0, float iz1,
+                                      float iz2) {
+    const float area_signed = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0);
+    // With a negative area the edges run backwards in the positive orientation (draw_triangle
+    // swaps p1 and p2): flip the edge functions and judge top-left on the reversed edges.
+    const float sign = area_signed < 0.0f ? -1.0f : 1.0f;
+    auto top_left = [sign](float xi, float yi, float xj, float yj) {
+        const float dx = (xj - xi) * sign;
+        const float dy = (yj - yi) * sign;
+        return (static_cast<int>(dy == 0.0f) & static_cast<int>(dx > 0.0f)) |
+               static_cast<int>(dy < 0.0f);
+    };
+    const float step = static_cast<float>(kSubpixel) * sign;
+    WindowTriangle t;
+    // E_ij(p) = (xj - xi)(py - yi) - (yj - yi)(px - xi), at p = (0, 0).
+    t.e12 = ((x2 - x1) * (0.0f - y1) - (y2 - y1) * (0.0f - x1)) * sign;
+    t.e20 = ((x0 - x2) * (0.0f - y2) - (y0 - y2) * (0.0f - x2)) * sign;
+    t.e01 = ((x1 - x0) * (0.0f - y0) - (y1 - y0) * (0.0f - x0)) * sign;
+    t.e12_dx = -(y2 - y1) * step;
+    t.e12_dy = (x2 - x1) * step;
+    t.e20_dx = -(y0 - y2) * step;
+    t.e20_dy = (x0 - x2) * step;
+    t.e01_dx = -(y1 - y0) * step;
+    t.e01_dy = (x1 - x0) * step;
+    t.tl12 = top_left(x1, y1, x2, y2);
+    t.tl20 = top_left(x2, y2, x0, y0);
+    t.tl01 = top_left(x0, y0, x1, y1);
+    t.area = area_signed * sign;
+    t.z0 = z0;
+    t.z1 = z1;
+    t.z2 = z2;
+    t.iz0 = iz0;
+    t.iz1 = iz1;
+    t.iz2 = iz2;
+    return t;
+}
+
+// The triangle at the window pixel (dx, dy), dx, dy in {0, 1}: covered (top-left rule) and
+// its perspective-correct depth, exactly the vertex's own at a vertex (as draw_triangle).
+inline WindowHit window_sample(const WindowTriangle& t, float dx, float dy) {
+    const float w0 = t.e12 + dx * t.e12_dx + dy * t.e12_dy;
+    const float w1 = t.e20 + dx * t.e20_dx + dy * t.e20_dy;
+    const float w2 = t.e01 + dx * t.e01_dx + dy * t.e01_dy;
+    const int zero0 = static_cast<int>(w0 == 0.0f);
+    const int zero1 = static_cast<int>(w1 == 0.0f);
+    const int zero2 = static_cast<int>(w2 == 0.0f);
+    const int inside = (static_cast<int>(w0 > 0.0f) | (zero0 & t.tl12)) &
+                       (static_cast<int>(w1 > 0.0f) | (zero1 & t.tl20)) &
+                       (static_cast<int>(w2 > 0.0f) | (zero2 & t.tl01)) &
+                       static_cast<int>(t.area > 0.0f);
+    const float q_sum = w0 * t.iz0 + w1 * t.iz1 + w2 * t.iz2;
+    float z = t.area / (q_sum > 0.0f ? q_sum : 1.0f);
+    z = (zero1 & zero2) ? t.z0 : z;
+    z = (zero0 & zero2) ? t.z1 : z;
+    z = (zero0 & zero1) ? t.z2 : z;
+    return WindowHit{z, inside};
+}
+
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+__attribute__((target_clones("avx2", "default")))
+#endif
+// Restrict parameters (GCC honours restrict on parameters, not on locals): without them the
+// alias checks between every input and output exceed the vectoriser's limit.
+void quad_candidates_kernel(const std::int32_t* __restrict xs, const std::int32_t* __restrict ys,
+                            const float* __restrict zs, const float* __restrict izs,
+                            const float* __restrict zc, const std::uint8_t* __restrict drawable,
+                            float* __restrict out_z, std::int32_t* __restrict out_pixel,
+                            std::int32_t* __restrict out_flags, const QuadInputs in) {
+    constexpr int kStride = DepthCorrector::kBlockColumns;
+    const float th = in.threshold_m;
+    const int w = in.row_stride;
+    // int indices (images are at most 16384^2 < 2^31 pixels): mixing 64-bit lanes in stops
+    // the vectoriser.
+    const int first = static_cast<int>(in.first);
+    for (int k = 0; k < in.count; ++k) {
+        const int a = first + k, b = a + 1, c = a + w, d = c + 1;
+        const float za = zc[a], zb = zc[b], zcc = zc[c], zd = zc[d];
+        const int paper = static_cast<int>(za > 0.0f) & static_cast<int>(zb > 0.0f) &
+                          static_cast<int>(zcc > 0.0f) & static_cast<int>(zd > 0.0f);
+        const int quad_ok = static_cast<int>(drawable[a]) & static_cast<int>(drawable[d]) &
+                            static_cast<int>(std::fabs(za - zd) <= th) &
+                            ((paper ^ 1) | static_cast<int>(std::fabs(zb - zcc) <= th));
+        const int t1 = quad_ok & static_cast<int>(drawable[b]) &
+                       static_cast<int>(std::fabs(za - zb) <= th) &
+                       static_cast<int>(std::fabs(zb - zd) <= th);
+        const int t2 = quad_ok & static_cast<int>(drawable[c]) &
+                       static_cast<int>(std::fabs(zd - zcc) <= th) &
+                       static_cast<int>(std::fabs(zcc - za) <= th);
+        const std::int32_t xa = xs[a], xb = xs[b], xc = xs[c], xd = xs[d];
+        const std::int32_t ya = ys[a], yb = ys[b], yc = ys[c], yd = ys[d];
+        const std::int32_t min_x = std::min(std::min(xa, xd), std::min(t1 ? xb : xa, t2 ? xc : xa));
+        const std::int32_t max_x = std::max(std::max(xa, xd), std::max(t1 ? xb : xa, t2 ? xc : xa));
+        const std::int32_t min_y = std::min(std::min(ya, yd), std::min(t1 ? yb : ya, t2 ? yc : ya));
+        const std::int32_t max_y = std::max(std::max(ya, yd), std::max(t1 ? yb : ya, t2 ? yc : ya));
+        const std::int32_t sx0 = (min_x + kSubpixel - 1) >> kSubpixelBits;
+        const std::int32_t sx1 = max_x >> kSubpixelBits;
+        const std::int32_t sy0 = (min_y + kSubpixel - 1) >> kSubpixelBits;
+        const std::int32_t sy1 = max_y >> kSubpixelBits;
+        const int any = (t1 | t2) & static_cast<int>(sx0 <= sx1) & static_cast<int>(sy0 <= sy1);
+        const int small = static_cast<int>(sx1 - sx0 <= 1) & static_cast<int>(sy1 - sy0 <= 1);
+        out_flags[k] = (any & (small ^ 1)) | (t1 << 1) | (t2 << 2);
+        const int use = any & small;
+        // Relative coordinates; meaningless (but finite and unused) when !use.
+        const std::int32_t ox = sx0 * kSubpixel, oy = sy0 * kSubpixel;
+        const float fxa = static_cast<float>(use ? xa - ox : 0), fya = static_cast<float>(use ? ya - oy : 0);
+        const float fxb = static_cast<float>(use ? xb - ox : 0), fyb = static_cast<float>(use ? yb - oy : 0);
+        const float fxc = static_cast<float>(use ? xc - ox : 0), fyc = static_cast<float>(use ? yc - oy : 0);
+        const float fxd = static_cast<float>(use ? xd - ox : 0), fyd = static_cast<float>(use ? yd - oy : 0);
+        const WindowTriangle tri1 = window_triangle(fxa, fya, fxb, fyb, fxd, fyd, zs[a], zs[b],
+                                                    zs[d], izs[a], izs[b], izs[d]);
+        const WindowTriangle tri2 = window_triangle(fxa, fya, fxd, fyd, fxc, fyc, zs[a], zs[d],
+                                                    zs[c], izs[a], izs[d], izs[c]);
+#pragma GCC unroll 4
+        for (int q = 0; q < QuadCandidates::kWindow; ++q) {
+            const float dx = static_cast<float>(q & 1);
+            const float dy = static_cast<float>(q >> 1);
+            const WindowHit h1 = window_sample(tri1, dx, dy);
+            const WindowHit h2 = window_sample(tri2, dx, dy);
+            const std::int32_t px = sx0 + (q & 1);
+            const std::int32_t py = sy0 + (q >> 1);
+            const int in_image = static_cast<int>(px >= 0) & static_cast<int>(px < in.base_width) &
+                                 static_cast<int>(py >= in.band_begin) &
+                                 static_cast<int>(py < in.band_end);
+            const int hit1 = h1.hit & t1;
+            const int hit2 = h2.hit & t2;
+            // T1 before T2 with strict-less replacement: T2 only where it is strictly nearer.
+            const int take2 = hit2 & ((hit1 ^ 1) | static_cast<int>(h2.z < h1.z));
+            const int hit = use & in_image & (hit1 | hit2);
+            out_z[q * kStride + k] = take2 ? h2.z : h1.z;
+            out_pixel[q * kStride + k] = hit ? py * in.base_width + px : -1;
+        }
+    }
+}
+
+void quad_candidates(const QuadInputs& in, QuadCandidates& out) {
+    quad_candidates_kernel(in.xs, in.ys, in.zs, in.inv_zs, in.z_camera, in.drawable, &out.z[0][0],
+                           &out.pixel[0][0], out.flags, in);
 }
 
 inline bool within(float a, float b, float threshold) { return std::fabs(a - b) <= threshold; }
@@ -288,13 +530,16 @@ void DepthCorrector::correct(const DepthImage& depth, const ColourImage& colour,
 // Returns the index of the first bad input value (NaN, inf, < 0), or -1.
 std::int64_t DepthCorrector::transform_rows(const Frame& f, int row_begin, int row_end) {
     const int width = camera_.width;
-    const float guard_low = -static_cast<float>(kGuardBandPx);
-    const float guard_x = static_cast<float>(base_.width + kGuardBandPx);
-    const float guard_y = static_cast<float>(base_.height + kGuardBandPx);
-    // Fixed point by truncation of a positive value: guard_low <= u keeps it positive.
-    const float offset = static_cast<float>(kGuardBandPx * kSubpixel) + 0.5f;
-    const std::int32_t offset_int = kGuardBandPx * kSubpixel;
     const float units_to_m = static_cast<float>(f.depth.units_to_m);
+    RowMap map;
+    map.h00 = f.h[0];
+    map.h10 = f.h[3];
+    map.h20 = f.h[6];
+    map.e0 = f.e[0];
+    map.e1 = f.e[1];
+    map.e2 = f.e[2];
+    map.guard_x = static_cast<float>(base_.width + kGuardBandPx);
+    map.guard_y = static_cast<float>(base_.height + kGuardBandPx);
     for (int v = row_begin; v < row_end; ++v) {
         const float vf = static_cast<float>(v);
         const float row0 = f.h[1] * vf + f.h[2];
@@ -309,48 +554,20 @@ std::int64_t DepthCorrector::transform_rows(const Frame& f, int row_begin, int r
             const std::uint16_t* in = f.depth.units + row_start;
             for (int u = 0; u < width; ++u) z_camera[u] = static_cast<float>(in[u]) * units_to_m;
         }
-        std::int32_t* xs = x_fixed_.data() + row_start;
-        std::int32_t* ys = y_fixed_.data() + row_start;
-        float* zs = z_base_.data() + row_start;
-        float* izs = inv_z_base_.data() + row_start;
-        std::uint8_t* drawable = drawable_.data() + row_start;
-        bool any_bad = false;
-        for (int u = 0; u < width; ++u) {
-            const float d = z_camera[u];
-            // NaN fails both tests; +inf fails the second.
-            const bool bad = !(d >= 0.0f) || !(d <= std::numeric_limits<float>::max());
-            const bool has_depth = d > 0.0f && !bad;
-            const float ds = has_depth ? d : 1.0f;
-            const float uf = static_cast<float>(u);
-            const float h0 = f.h[0] * uf + row0;
-            const float h1 = f.h[3] * uf + row1;
-            const float h2 = f.h[6] * uf + row2;
-            const float inv_d = 1.0f / ds;
-            const float den = h2 + f.e[2] * inv_d;
-            const float z = ds * h2 + f.e[2];
-            const float inv_den = 1.0f / den;
-            const float x = (h0 + f.e[0] * inv_d) * inv_den;
-            const float y = (h1 + f.e[1] * inv_d) * inv_den;
-            const bool ok = has_depth && z >= kNearM && x >= guard_low && x <= guard_x &&
-                            y >= guard_low && y <= guard_y;
-            const float xc = ok ? x : 0.0f;
-            const float yc = ok ? y : 0.0f;
-            xs[u] = static_cast<std::int32_t>(xc * kSubpixel + offset) - offset_int;
-            ys[u] = static_cast<std::int32_t>(yc * kSubpixel + offset) - offset_int;
-            zs[u] = z;
-            izs[u] = inv_d * inv_den;
-            drawable[u] = ok ? 1 : 0;
-            any_bad |= bad;
-            if (!has_depth) z_camera[u] = 0.0f;
-        }
+        const bool any_bad = transform_row(z_camera, x_fixed_.data() + row_start,
+                                           y_fixed_.data() + row_start, z_base_.data() + row_start,
+                                           inv_z_base_.data() + row_start,
+                                           drawable_.data() + row_start, width, map, row0, row1, row2);
         if (any_bad) {
             for (int u = 0; u < width; ++u) {
                 const float d = f.depth.metres[row_start + u];
-                if (!(d >= 0.0f) || !(d <= std::numeric_limits<float>::max())) return row_start + u;
+                if (!(d >= 0.0f) || !(d <= kFloatMax)) return row_start + u;
             }
         }
         // The base rows reached by each block's vertices, one column of the next block included
         // (the block's last quads use it), rounded outwards.
+        const std::int32_t* ys = y_fixed_.data() + row_start;
+        const std::uint8_t* drawable = drawable_.data() + row_start;
         for (int block = 0; block < blocks_per_row_; ++block) {
             const int begin = block * kBlockColumns;
             const int end = std::min(width, begin + kBlockColumns + 1);
@@ -385,26 +602,39 @@ void DepthCorrector::draw_band(const Frame& f, int band_begin, int band_end) {
                   f.colour_out + 3 * band_end * base_width, std::uint8_t{0});
     }
     const int height = camera_.height;
-    for (int row = 0; row < height; ++row) {
-        for (int block = 0; block < blocks_per_row_; ++block) {
-            const std::size_t slot = static_cast<std::size_t>(row) * blocks_per_row_ + block;
-            std::int32_t low = block_row_min_[slot];
-            std::int32_t high = block_row_max_[slot];
-            if (kMesh && row + 1 < height) {
-                low = std::min(low, block_row_min_[slot + blocks_per_row_]);
-                high = std::max(high, block_row_max_[slot + blocks_per_row_]);
+    // Triangles first (mesh), then points: in mesh mode a point only fills a pixel that no
+    // triangle covers (a point is up to half a pixel off the pixel centre, so where a triangle
+    // covers the pixel its interpolated depth is the better one). Points own their pixels by
+    // storing -z while this band is drawn.
+    for (int pass = kMesh ? 0 : 1; pass < 2; ++pass) {
+        for (int row = 0; row < height; ++row) {
+            for (int block = 0; block < blocks_per_row_; ++block) {
+                const std::size_t slot = static_cast<std::size_t>(row) * blocks_per_row_ + block;
+                std::int32_t low = block_row_min_[slot];
+                std::int32_t high = block_row_max_[slot];
+                if (pass == 0) {
+                    if (row + 1 >= height) continue;
+                    low = std::min(low, block_row_min_[slot + blocks_per_row_]);
+                    high = std::max(high, block_row_max_[slot + blocks_per_row_]);
+                }
+                if (high < band_begin || low >= band_end) continue;
+                if (pass == 0) {
+                    draw_triangles<kColour>(f, row, block, band_begin, band_end);
+                } else {
+                    draw_points<kMesh, kColour>(f, row, block, band_begin, band_end);
+                }
             }
-            if (high < band_begin || low >= band_end) continue;
-            draw_block<kMesh, kColour>(f, row, block, band_begin, band_end);
         }
     }
     for (std::int64_t p = band_begin * base_width; p < band_end * base_width; ++p) {
-        if (depth_out[p] == kInfinity) depth_out[p] = 0.0f;
+        const float z = depth_out[p];
+        depth_out[p] = z == kInfinity ? 0.0f : std::fabs(z);
     }
+
 }
 
 template <bool kMesh, bool kColour>
-void DepthCorrector::draw_block(const Frame& f, int row, int block, int band_begin,
+void DepthCorrector::draw_points(const Frame& f, int row, int block, int band_begin,
                                 int band_end) {
     const int width = camera_.width;
     const int base_width = base_.width;
@@ -417,6 +647,7 @@ void DepthCorrector::draw_block(const Frame& f, int row, int block, int band_beg
     const std::uint8_t* drawable = drawable_.data();
     float* depth_out = f.depth_out;
     std::uint8_t* colour_out = f.colour_out;
+    const float th = f.threshold_m;
 
     // Step 2a: points, to their nearest pixel.
     for (int u = column_begin; u < column_end; ++u) {
@@ -425,62 +656,95 @@ void DepthCorrector::draw_block(const Frame& f, int row, int block, int band_beg
         const std::int64_t x = floor_pixel(xs[i] + kSubpixel / 2);
         const std::int64_t y = floor_pixel(ys[i] + kSubpixel / 2);
         if (x < 0 || x >= base_width || y < band_begin || y >= band_end) continue;
-        store<kColour>(zs[i], kColour ? f.colour + 3 * i : nullptr, y * base_width + x,
-                       depth_out, colour_out);
+        const std::int64_t pixel = y * base_width + x;
+        const std::uint8_t* colour = kColour ? f.colour + 3 * i : nullptr;
+        if constexpr (kMesh) {
+            // Held by a point (negative): the nearer wins. Held by a triangle: the point wins
+            // only if it is nearer by more than the threshold (a different surface in front).
+            const float held = depth_out[pixel];
+            const float z = zs[i];
+            if (held < 0.0f ? z < -held : z < held - th) {
+                depth_out[pixel] = -zs[i];
+                if constexpr (kColour) {
+                    for (int c = 0; c < 3; ++c) colour_out[3 * pixel + c] = colour[c];
+                }
+            }
+        } else {
+            store<kColour>(zs[i], colour, pixel, depth_out, colour_out);
+        }
     }
-    if constexpr (!kMesh) return;
-    if (row + 1 >= camera_.height) return;
+}
+
+template <bool kColour>
+void DepthCorrector::draw_triangles(const Frame& f, int row, int block, int band_begin,
+                                    int band_end) {
+    const int width = camera_.width;
+    const int base_width = base_.width;
+    const int column_begin = block * kBlockColumns;
+    const int column_end = std::min(width, column_begin + kBlockColumns);
+    const std::int64_t row_start = static_cast<std::int64_t>(row) * width;
+    const std::int32_t* xs = x_fixed_.data();
+    const std::int32_t* ys = y_fixed_.data();
+    const float* zs = z_base_.data();
+    const std::uint8_t* drawable = drawable_.data();
+    float* depth_out = f.depth_out;
+    std::uint8_t* colour_out = f.colour_out;
 
     // Step 2b: the quads whose top-left corner is in this block.
     const float* z_camera = z_camera_.data();
     const float* inv_zs = inv_z_base_.data();
     const float th = f.threshold_m;
     const int quad_end = std::min(column_end, width - 1);
-    for (int u = column_begin; u < quad_end; ++u) {
+    auto vertex = [&](std::int64_t i) {
+        return Vertex{xs[i], ys[i], zs[i], inv_zs[i], kColour ? f.colour + 3 * i : nullptr};
+    };
+    // Draws quad u's triangles one by one (draw_triangle clips to the band and the image).
+    auto draw_quad = [&](int u, bool draw1, bool draw2) {
         const std::int64_t a = row_start + u;
-        const std::int64_t b = a + 1;
-        const std::int64_t c = a + width;
-        const std::int64_t d = c + 1;
-        // a-d is an edge of both triangles.
-        if (!drawable[a] || !drawable[d]) continue;
-        const float za = z_camera[a], zb = z_camera[b], zc = z_camera[c], zd = z_camera[d];
-        if (!within(za, zd, th)) continue;
-        const bool paper_test = za > 0.0f && zb > 0.0f && zc > 0.0f && zd > 0.0f;
-        if (paper_test && !within(zb, zc, th)) continue;
-        const bool draw1 = drawable[b] && within(za, zb, th) && within(zb, zd, th);
-        const bool draw2 = drawable[c] && within(zd, zc, th) && within(zc, za, th);
-        if (!draw1 && !draw2) continue;
-        // Quick rejection: the bounding box of the drawn corners holds no pixel centre of the band.
-        std::int64_t min_x = std::min(xs[a], xs[d]), max_x = std::max(xs[a], xs[d]);
-        std::int64_t min_y = std::min(ys[a], ys[d]), max_y = std::max(ys[a], ys[d]);
+        const Vertex va = vertex(a), vd = vertex(a + width + 1);
         if (draw1) {
-            min_x = std::min<std::int64_t>(min_x, xs[b]);
-            max_x = std::max<std::int64_t>(max_x, xs[b]);
-            min_y = std::min<std::int64_t>(min_y, ys[b]);
-            max_y = std::max<std::int64_t>(max_y, ys[b]);
+            draw_triangle<kColour>(va, vertex(a + 1), vd, base_width, 0, base_width, band_begin,
+                                   band_end, depth_out, colour_out);
         }
         if (draw2) {
-            min_x = std::min<std::int64_t>(min_x, xs[c]);
-            max_x = std::max<std::int64_t>(max_x, xs[c]);
-            min_y = std::min<std::int64_t>(min_y, ys[c]);
-            max_y = std::max<std::int64_t>(max_y, ys[c]);
+            draw_triangle<kColour>(va, vd, vertex(a + width), base_width, 0, base_width,
+                                   band_begin, band_end, depth_out, colour_out);
         }
-        const std::int64_t x0 = std::max<std::int64_t>(0, ceil_pixel(min_x));
-        const std::int64_t x1 = std::min<std::int64_t>(base_width - 1, floor_pixel(max_x));
-        const std::int64_t y0 = std::max<std::int64_t>(band_begin, ceil_pixel(min_y));
-        const std::int64_t y1 = std::min<std::int64_t>(band_end - 1, floor_pixel(max_y));
-        if (x0 > x1 || y0 > y1) continue;
-        auto vertex = [&](std::int64_t i) {
-            return Vertex{xs[i], ys[i], zs[i], inv_zs[i], kColour ? f.colour + 3 * i : nullptr};
-        };
-        const Vertex va = vertex(a), vd = vertex(d);
-        if (draw1) {
-            draw_triangle<kColour>(va, vertex(b), vd, base_width, x0, x1 + 1, y0, y1 + 1,
-                                   depth_out, colour_out);
+    };
+    if constexpr (kColour) {
+        for (int u = column_begin; u < quad_end; ++u) {
+            const std::int64_t a = row_start + u;
+            const std::int64_t b = a + 1;
+            const std::int64_t c = a + width;
+            const std::int64_t d = c + 1;
+            // a-d is an edge of both triangles.
+            if (!drawable[a] || !drawable[d]) continue;
+            const float za = z_camera[a], zb = z_camera[b], zc = z_camera[c], zd = z_camera[d];
+            if (!within(za, zd, th)) continue;
+            const bool paper_test = za > 0.0f && zb > 0.0f && zc > 0.0f && zd > 0.0f;
+            if (paper_test && !within(zb, zc, th)) continue;
+            draw_quad(u, drawable[b] && within(za, zb, th) && within(zb, zd, th),
+                      drawable[c] && within(zd, zc, th) && within(zc, za, th));
         }
-        if (draw2) {
-            draw_triangle<kColour>(va, vd, vertex(c), base_width, x0, x1 + 1, y0, y1 + 1,
-                                   depth_out, colour_out);
+    } else {
+        if (quad_end <= column_begin) return;
+        QuadInputs in{xs, ys, zs, inv_zs, z_camera, drawable, row_start + column_begin,
+                      quad_end - column_begin, width, base_width, band_begin, band_end, th};
+        QuadCandidates candidates;
+        quad_candidates(in, candidates);
+        float scratch = kInfinity;  // where candidates without a pixel go, to stay branch-free
+        for (int k = 0; k < in.count; ++k) {
+            const std::int32_t flags = candidates.flags[k];
+            if (flags & 1) {
+                draw_quad(column_begin + k, (flags & 2) != 0, (flags & 4) != 0);
+                continue;
+            }
+            for (int q = 0; q < QuadCandidates::kWindow; ++q) {
+                const std::int32_t pixel = candidates.pixel[q][k];
+                float* target = pixel >= 0 ? depth_out + pixel : &scratch;
+                const float z = candidates.z[q][k];
+                *target = z < *target ? z : *target;
+            }
         }
     }
 }

@@ -79,7 +79,9 @@ private:
     template <bool kMesh, bool kColour>
     void draw_band(const Frame& frame, int band_begin, int band_end);
     template <bool kMesh, bool kColour>
-    void draw_block(const Frame& frame, int row, int block, int band_begin, int band_end);
+    void draw_points(const Frame& frame, int row, int block, int band_begin, int band_end);
+    template <bool kColour>
+    void draw_triangles(const Frame& frame, int row, int block, int band_begin, int band_end);
 
     Intrinsics camera_;
     Intrinsics base_;

@@ -1,4 +1,4 @@
-"""Synthetic data: analytic scenes and a NumPy ray caster (more to come: body models, noise, motion).
+"""Synthetic data: analytic scenes and a NumPy ray caster (body models, noise and motion to come).
 
 Everything here is pure NumPy and does no I/O; it feeds tests, benchmarks and demos.
 
