@@ -1,0 +1,175 @@
+"""The ``mutualmocap`` command."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["main"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if not hasattr(args, "run"):
+        parser.print_help()
+        return 0
+    try:
+        return args.run(args)
+    except (ValueError, TypeError, FileNotFoundError) as exc:
+        print(f"mutualmocap {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mutualmocap",
+        description="Mutual motion capture for face-to-face VR/AR: head-mounted RGB-D cameras "
+        "that capture each other (Nakamura et al. 2017). Depth frames are re-rendered from a "
+        "level virtual camera (coordinate transformation + mesh hole filling) before body tracking.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    commands = parser.add_subparsers(title="commands", dest="command", metavar="COMMAND")
+
+    demo = commands.add_parser(
+        "demo", help="correct a synthetic tilted-headset frame three ways and report (no data needed)",
+        description="Renders a room with a standing person from a headset camera with the paper's "
+        "roll and pitch, corrects it as the paper's three conditions (naive, transform, "
+        "transform+fill), compares each with the true level view, times them, and writes "
+        "pictures and summary.json to --out. Body tracking and the session are not built yet.")
+    demo.add_argument("--out", type=Path, default=Path("mutualmocap-demo"), help="output folder (default: %(default)s)")
+    demo.add_argument("--sensor", default="xtion-pro-live", help="sensor profile (default: %(default)s; see `mutualmocap sensors`)")
+    demo.add_argument("--roll", type=float, default=20.0, help="camera roll in degrees (default: %(default)s)")
+    demo.add_argument("--pitch", type=float, default=10.0, help="camera pitch in degrees (default: %(default)s)")
+    demo.add_argument("--frames", type=int, default=100, help="frames timed per condition (default: %(default)s)")
+    demo.set_defaults(run=_demo)
+
+    correct = commands.add_parser(
+        "correct", help="correct one depth PNG to a level Base camera",
+        description="Reads a 16-bit depth PNG, re-renders it from the Base camera (paper §3.2) "
+        "and writes a 16-bit PNG in the same units. The camera pose is given by angles "
+        "(--pitch/--yaw/--roll, degrees, and --height) or by --pose, a text file with the 4x4 "
+        "world_from_camera matrix.")
+    correct.add_argument("input", type=Path, help="16-bit depth PNG")
+    correct.add_argument("--out", type=Path, required=True, help="corrected 16-bit depth PNG to write")
+    correct.add_argument("--sensor", default="xtion-pro-live", help="sensor profile for the intrinsics (default: %(default)s)")
+    correct.add_argument("--intrinsics", help="fx,fy,cx,cy in pixels instead of the sensor profile")
+    correct.add_argument("--depth-scale", type=float, default=0.001, help="metres per PNG unit (default: %(default)s = mm; TUM: 0.0002)")
+    correct.add_argument("--pitch", type=float, default=0.0, help="camera pitch, degrees")
+    correct.add_argument("--yaw", type=float, default=0.0, help="camera yaw, degrees")
+    correct.add_argument("--roll", type=float, default=0.0, help="camera roll, degrees")
+    correct.add_argument("--height", type=float, default=1.6, help="camera height above the floor, metres (default: %(default)s)")
+    correct.add_argument("--pose", type=Path, help="text file: 4x4 world_from_camera (overrides the angles)")
+    correct.add_argument("--base", choices=("level", "world", "target"), default="level", help="base policy (default: %(default)s)")
+    correct.add_argument("--base-pose", type=Path, help='text file: 4x4 world_from_base, for --base world')
+    correct.add_argument("--target", help="x,y,z of the tracked partner in the world, metres, for --base target")
+    correct.add_argument("--fill", choices=("mesh", "splat"), default="mesh", help="hole filling (default: %(default)s)")
+    correct.add_argument("--threshold", type=float, default=0.10, help="mesh depth-difference threshold, metres (default: %(default)s)")
+    correct.set_defaults(run=_correct)
+
+    sensors = commands.add_parser("sensors", help="list the built-in sensor profiles")
+    sensors.add_argument("--json", action="store_true", help="print JSON")
+    sensors.set_defaults(run=_sensors)
+    return parser
+
+
+def _version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+def _floats(text: str, count: int, name: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != count or not all(math.isfinite(v) for v in values):
+        raise ValueError(f"{name}: expected {count} comma-separated numbers, got {text!r}")
+    return values
+
+
+def _matrix_file(path: Path, name: str) -> np.ndarray:
+    if not path.is_file():
+        raise FileNotFoundError(f"{name}: no such file {str(path)!r}")
+    try:
+        matrix = np.loadtxt(path, dtype=np.float64, ndmin=2)
+    except ValueError as exc:
+        raise ValueError(f"{name}: {str(path)!r} is not a 4x4 matrix of numbers ({exc})") from exc
+    if matrix.shape != (4, 4):
+        raise ValueError(f"{name}: expected a 4x4 matrix in {str(path)!r}, got shape {matrix.shape}")
+    return matrix
+
+
+def _correct(args) -> int:
+    import mutualmocap as mm
+    from .io import read_depth_png, write_depth_png
+
+    profile = mm.sensor_profile(args.sensor)
+    depth = read_depth_png(args.input, args.depth_scale)
+    height, width = depth.shape
+    if args.intrinsics:
+        fx, fy, cx, cy = _floats(args.intrinsics, 4, "--intrinsics")
+        K = mm.Intrinsics(fx, fy, cx, cy, width, height)
+    else:
+        K = profile.intrinsics
+        if K.shape != depth.shape:
+            K = K.scaled(width, height)
+    if args.pose is not None:
+        world_from_camera = mm.validate_rigid(_matrix_file(args.pose, "--pose"), "--pose")
+    else:
+        world_from_camera = mm.camera_pose((0.0, args.height, 0.0), pitch_rad=math.radians(args.pitch),
+                                           yaw_rad=math.radians(args.yaw), roll_rad=math.radians(args.roll))
+    if args.base == "world":
+        if args.base_pose is None:
+            raise ValueError("--base-pose: --base world needs the fixed Base pose file")
+        world_from_base = mm.base_pose("world", world_from_camera, world_from_base=_matrix_file(args.base_pose, "--base-pose"))
+    elif args.base == "target":
+        if args.target is None:
+            raise ValueError("--target: --base target needs the partner's position x,y,z")
+        world_from_base = mm.base_pose("target", world_from_camera, target_in_world=_floats(args.target, 3, "--target"))
+    else:
+        world_from_base = mm.base_pose("level", world_from_camera)
+    corrector = mm.DepthCorrector(K, fill=args.fill, fill_threshold_m=args.threshold)
+    start = time.perf_counter()
+    frame = corrector.correct(depth, world_from_camera, world_from_base)
+    elapsed_ms = (time.perf_counter() - start) * 1e3
+    write_depth_png(args.out, frame.depth_m, args.depth_scale)
+    print(f"{args.input} -> {args.out}: {width}x{height}, fill={args.fill}, "
+          f"{(depth > 0).mean():.1%} -> {(frame.depth_m > 0).mean():.1%} pixels with depth, {elapsed_ms:.2f} ms")
+    return 0
+
+
+def _sensors(args) -> int:
+    import mutualmocap as mm
+
+    rows = []
+    for p in mm.SENSOR_PROFILES.values():
+        h, v = p.intrinsics.fov_deg
+        rows.append({"name": p.name, "description": p.description, "width": p.intrinsics.width,
+                     "height": p.intrinsics.height, "fov_deg": [round(h, 1), round(v, 1)], "fps": p.fps,
+                     "range_m": [p.min_range_m, p.max_range_m], "technology": p.technology})
+    if args.json:
+        print(json.dumps(rows, indent=2))
+    else:
+        for r in rows:
+            print(f"{r['name']:<18} {r['width']}x{r['height']:<4} {r['fov_deg'][0]:>5.1f}x{r['fov_deg'][1]:<5.1f} deg "
+                  f"{r['fps']:>4.0f} Hz {r['range_m'][0]}-{r['range_m'][1]} m  {r['technology']:<16} {r['description']}")
+    return 0
+
+
+def _demo(args) -> int:
+    from .demo import run_demo
+
+    run_demo(args.out, sensor=args.sensor, roll_deg=args.roll, pitch_deg=args.pitch, frames=args.frames)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
