@@ -46,7 +46,7 @@ class DepthCorrector:
         intrinsics: the camera's ``Intrinsics``; every depth frame must match its shape.
         fill: ``"mesh"`` (hole filling, the default) or ``"splat"``.
         fill_threshold_m: the paper's th: neighbouring pixels whose depths differ by more are
-            not meshed (metres, > 0; 0.10 in the paper).
+            not meshed (metres, in (0, 1000]; 0.10 in the paper).
         threads: worker threads (≥ 1). The output is bit-identical for any count.
         out_intrinsics: the Base camera's intrinsics (default: ``intrinsics``).
         depth_scale_m: metres per unit of uint16 depth (0.001 = millimetres; 1/5000 for TUM).
@@ -73,8 +73,8 @@ class DepthCorrector:
         if fill not in FILL_MODES:
             raise ValueError(f"fill: expected one of {FILL_MODES}, got {fill!r}")
         fill_threshold_m = _number(fill_threshold_m, "fill_threshold_m")
-        if not (math.isfinite(fill_threshold_m) and fill_threshold_m > 0):
-            raise ValueError(f"fill_threshold_m: expected a finite depth difference > 0 metres, got {fill_threshold_m!r}")
+        if not (math.isfinite(fill_threshold_m) and 0 < fill_threshold_m <= 1000):
+            raise ValueError(f"fill_threshold_m: expected a finite depth difference in (0, 1000] metres, got {fill_threshold_m!r}")
         if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)):
             raise TypeError(f"threads: expected an integer, got {threads!r}")
         depth_scale_m = _number(depth_scale_m, "depth_scale_m")

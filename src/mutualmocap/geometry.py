@@ -85,8 +85,9 @@ def euler_from_rotation(rotation: np.ndarray) -> tuple[float, float, float]:
     # R = Rx Ry Rz gives R[0, 2] = sin θ, R[1, 2] = −sin φ cos θ, R[2, 2] = cos φ cos θ,
     # R[0, 1] = −cos θ sin ψ, R[0, 0] = cos θ cos ψ.
     sin_yaw = float(np.clip(r[0, 2], -1.0, 1.0))
-    yaw = math.asin(sin_yaw)
-    if abs(sin_yaw) < 1.0 - 1e-12:
+    cos_yaw = math.hypot(r[0, 0], r[0, 1])
+    yaw = math.atan2(sin_yaw, cos_yaw)
+    if cos_yaw > 1e-9:
         pitch = math.atan2(-r[1, 2], r[2, 2])
         roll = math.atan2(-r[0, 1], r[0, 0])
     else:
