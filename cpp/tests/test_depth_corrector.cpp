@@ -326,7 +326,9 @@ TEST(DepthCorrector, EdgeWithinThresholdIsAlwaysFilled) {
     const float d_far = static_cast<float>(0.5 + 0.5 * th);
     const EdgeScene s = edge_scene(FillMode::kMesh, th, 0.5f, d_far, false);
     ASSERT_GE(s.gap_end - s.gap_begin, 2);
-    for (int v = 0; v < 20; ++v) {
+    // Rows 0..18: the last row lies on the mesh's bottom edge, which the top-left rule leaves
+    // to the (absent) quads below it, so only its vertices (points) are drawn there.
+    for (int v = 0; v < 19; ++v) {
         for (int u = s.gap_begin; u < s.gap_end; ++u) {
             const float z = s.out[v * 80 + u];
             EXPECT_GT(z, 0.5f - 1e-6f) << "gap at " << v << "," << u;
@@ -346,7 +348,7 @@ TEST(DepthCorrector, MillimetreEdgeExactlyAtThresholdCountsAsWithin) {
     // 500 mm and 700 mm with th = 0.2 m: exactly at the threshold, filled (1 µm allowance).
     const EdgeScene at = edge_scene(FillMode::kMesh, 0.2, 0.5f, 0.7f, true);
     ASSERT_GE(at.gap_end - at.gap_begin, 2);
-    for (int v = 0; v < 20; ++v) {
+    for (int v = 0; v < 19; ++v) {  // the last row: see EdgeWithinThresholdIsAlwaysFilled
         for (int u = at.gap_begin; u < at.gap_end; ++u) {
             EXPECT_GT(at.out[v * 80 + u], 0.0f) << "gap at " << v << "," << u;
         }

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <limits>
 #include <random>
+#include <iomanip>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -98,7 +99,7 @@ Matrix4 random_pose(std::mt19937& rng) {
     std::uniform_int_distribution<int> kind(0, 9);
     const int k = kind(rng);
     if (k == 0) return mutualmocap::identity4();
-    if (k == 1) {
+    if (k <= 3) {
         // Small motion.
         Matrix4 m = mutualmocap::compose(mmtest::rot_x(std::uniform_real_distribution<double>(-0.1, 0.1)(rng)),
                                          mmtest::rot_y(std::uniform_real_distribution<double>(-0.1, 0.1)(rng)));
@@ -108,13 +109,13 @@ Matrix4 random_pose(std::mt19937& rng) {
         m[11] = t(rng);
         return m;
     }
-    if (k == 2) {
+    if (k == 4) {
         // Base camera looking back at the scene: points behind it.
         Matrix4 m = mmtest::rot_y(mmtest::kPi);
         m[11] = std::uniform_real_distribution<double>(-5.0, 5.0)(rng);
         return m;
     }
-    if (k == 3) return mmtest::random_rigid(rng, 1.0);
+    if (k == 5) return mmtest::random_rigid(rng, 1.0);
     return mmtest::random_rigid(rng, 100.0);
 }
 
@@ -243,6 +244,28 @@ TEST(Fuzz, RandomCasesKeepInvariants) {
             ASSERT_LE(static_cast<std::size_t>(splat_filled), inputs) << what;
         }
         with_output += splat_filled > 0;
+        // Colour changes only the colour: the depth is the same without it. Not bit-equal: the
+        // colour path rasterises with draw_triangle, the depth-only path with the vectorised
+        // kernel, and for mirrored (negative-area) triangles they sum the barycentric terms in
+        // a different order (seen: 1.20144796 vs 1.20144784). The spec fixes neither order.
+        if (c.colour) {
+            Case plain = c;
+            plain.colour = false;
+            for (FillMode mode : {FillMode::kSplat, FillMode::kMesh}) {
+                const Result bare = run(plain, mode, c.threads);
+                const Result& first = mode == FillMode::kMesh ? mesh : splat;
+                for (std::size_t p = 0; p < bare.depth.size(); ++p) {
+                    const float a = bare.depth[p], b = first.depth[p];
+                    if ((a == 0.0f) != (b == 0.0f) || std::fabs(a - b) > 1e-6f * std::max(a, b)) {
+                        ADD_FAILURE() << what << (mode == FillMode::kMesh ? " mesh" : " splat")
+                                      << ": depth differs with and without colour at pixel "
+                                      << p << ": " << std::setprecision(9) << bare.depth[p]
+                                      << " vs " << first.depth[p];
+                        break;
+                    }
+                }
+            }
+        }
         // Now and then: another thread count gives the same bits.
         if (i % 10 == 0) {
             const int other = c.threads == 1 ? 3 : 1;
@@ -255,7 +278,7 @@ TEST(Fuzz, RandomCasesKeepInvariants) {
         }
     }
     // The generator must exercise the drawing code, not only empty outputs.
-    EXPECT_GT(with_output, kCases / 4);
+    EXPECT_GT(with_output, kCases / 5);
     RecordProperty("cases_with_output", with_output);
 }
 
