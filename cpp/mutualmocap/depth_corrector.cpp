@@ -558,7 +558,7 @@ std::int64_t DepthCorrector::transform_rows(const Frame& f, int row_begin, int r
                                            y_fixed_.data() + row_start, z_base_.data() + row_start,
                                            inv_z_base_.data() + row_start,
                                            drawable_.data() + row_start, width, map, row0, row1, row2);
-        if (any_bad) {
+        if (any_bad && f.depth.metres != nullptr) {  // uint16 depth is never bad
             for (int u = 0; u < width; ++u) {
                 const float d = f.depth.metres[row_start + u];
                 if (!(d >= 0.0f) || !(d <= kFloatMax)) return row_start + u;
