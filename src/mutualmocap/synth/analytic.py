@@ -34,6 +34,8 @@ from typing import Any, Union
 
 import numpy as np
 
+from mutualmocap.geometry import camera_pose, rotation_y
+
 __all__ = [
     "Box",
     "Capsule",
@@ -300,21 +302,6 @@ class Scene:
 # Camera poses
 
 
-def _rot_x(angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def _rot_y(angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def _rot_z(angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def level_camera(
     position_in_world: Any,
     pitch_rad: float = 0.0,
@@ -333,13 +320,8 @@ def level_camera(
         >>> (m @ [0.0, 0.0, 2.0, 1.0]).round(6).tolist()   # 2 m ahead of the camera
         [0.0, 1.6, 2.0, 1.0]
     """
-    position = _vec3(position_in_world, "position_in_world")
-    world_from_camera = np.eye(4)
-    world_from_camera[:3, :3] = (
-        _rot_x(pitch_rad) @ _rot_y(yaw_rad) @ _rot_z(roll_rad) @ np.diag([-1.0, -1.0, 1.0])
-    )
-    world_from_camera[:3, 3] = position
-    return world_from_camera
+    return camera_pose(_vec3(position_in_world, "position_in_world"), pitch_rad=pitch_rad,
+                       yaw_rad=yaw_rad, roll_rad=roll_rad)
 
 
 # --------------------------------------------------------------------------------------------
@@ -372,7 +354,7 @@ def standing_person(
     """
     origin = _vec3(position_in_world, "position_in_world")
     h = _positive(height_m, "height_m")
-    yaw = _rot_y(float(heading_rad))
+    yaw = rotation_y(float(heading_rad))
 
     def world(x: float, y: float, z: float) -> np.ndarray:
         # Local frame: +X is the person's left, +Y up, +Z forward; in units of stature.
