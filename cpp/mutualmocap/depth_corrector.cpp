@@ -6,6 +6,7 @@
 #include <limits>
 #include <sstream>
 #include <stdexcept>
+#include <type_traits>
 
 #include "mutualmocap/thread_pool.hpp"
 
@@ -141,17 +142,22 @@ void draw_triangle(Vertex p0, Vertex p1, Vertex p2, int width, std::int64_t x_be
 // The per-pixel part of step 1 for one row (docs/correction.md). Restrict pointers and
 // branch-free code (bitwise & and |, selects) so that it vectorises; cloned for AVX2 where the
 // compiler can, chosen at load time.
+#if defined(__GNUC__) || defined(__clang__)
+#define MUTUALMOCAP_ALWAYS_INLINE inline __attribute__((always_inline))
+#else
+#define MUTUALMOCAP_ALWAYS_INLINE inline
+#endif
+
 struct RowMap {
     float h00, h10, h20, e0, e1, e2, guard_x, guard_y;
 };
 
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
-__attribute__((target_clones("avx2", "default")))
-#endif
-bool transform_row(float* __restrict z_camera, std::int32_t* __restrict xs,
-                   std::int32_t* __restrict ys, float* __restrict zs, float* __restrict izs,
-                   std::uint8_t* __restrict drawable, int width, const RowMap map, float row0,
-                   float row1, float row2) {
+template <typename Depth>
+MUTUALMOCAP_ALWAYS_INLINE bool transform_row(
+    const Depth* __restrict in, float units_to_m, float* __restrict z_camera,
+    std::int32_t* __restrict xs, std::int32_t* __restrict ys, float* __restrict zs,
+    float* __restrict izs, std::uint8_t* __restrict drawable, int width, const RowMap map,
+    float row0, float row1, float row2) {
     const float guard_low = -static_cast<float>(DepthCorrector::kGuardBandPx);
     const float h00 = map.h00, h10 = map.h10, h20 = map.h20;
     const float e0 = map.e0, e1 = map.e1, e2 = map.e2;
@@ -159,7 +165,12 @@ bool transform_row(float* __restrict z_camera, std::int32_t* __restrict xs,
     const float near_m = DepthCorrector::kNearM;
     int any_bad = 0;
     for (int u = 0; u < width; ++u) {
-        const float d = z_camera[u];
+        float d;
+        if constexpr (std::is_same_v<Depth, float>) {
+            d = in[u];
+        } else {
+            d = static_cast<float>(in[u]) * units_to_m;
+        }
         // NaN fails both comparisons; +inf fails the second.
         const int bad = static_cast<int>(!(d >= 0.0f)) | static_cast<int>(!(d <= kFloatMax));
         const int has_depth = static_cast<int>(d > 0.0f) & (bad ^ 1);
@@ -190,6 +201,31 @@ bool transform_row(float* __restrict z_camera, std::int32_t* __restrict xs,
         z_camera[u] = has_depth ? d : 0.0f;
     }
     return any_bad != 0;
+}
+
+// The two instantiations, cloned for AVX-512 and AVX2 where the compiler can (the best one is
+// chosen when the library loads).
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+#define MUTUALMOCAP_CLONES __attribute__((target_clones("arch=x86-64-v4", "avx2", "default")))
+#else
+#define MUTUALMOCAP_CLONES
+#endif
+
+MUTUALMOCAP_CLONES bool transform_row_metres(const float* in, float* z_camera, std::int32_t* xs,
+                                             std::int32_t* ys, float* zs, float* izs,
+                                             std::uint8_t* drawable, int width, const RowMap map,
+                                             float row0, float row1, float row2) {
+    return transform_row(in, 1.0f, z_camera, xs, ys, zs, izs, drawable, width, map, row0, row1,
+                         row2);
+}
+
+MUTUALMOCAP_CLONES bool transform_row_units(const std::uint16_t* in, float units_to_m,
+                                            float* z_camera, std::int32_t* xs, std::int32_t* ys,
+                                            float* zs, float* izs, std::uint8_t* drawable,
+                                            int width, const RowMap map, float row0, float row1,
+                                            float row2) {
+    return transform_row(in, units_to_m, z_camera, xs, ys, zs, izs, drawable, width, map, row0,
+                         row1, row2);
 }
 
 // Step 2b for a block of quads, vectorised: most quads cover at most a 2x2 window of pixel
@@ -297,12 +333,9 @@ inline WindowHit window_sample(const WindowTriangle& t, float dx, float dy) {
     return WindowHit{z, inside};
 }
 
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
-__attribute__((target_clones("avx2", "default")))
-#endif
 // Restrict parameters (GCC honours restrict on parameters, not on locals): without them the
 // alias checks between every input and output exceed the vectoriser's limit.
-void quad_candidates_kernel(const std::int32_t* __restrict xs, const std::int32_t* __restrict ys,
+MUTUALMOCAP_CLONES void quad_candidates_kernel(const std::int32_t* __restrict xs, const std::int32_t* __restrict ys,
                             const float* __restrict zs, const float* __restrict izs,
                             const float* __restrict zc, const std::uint8_t* __restrict drawable,
                             float* __restrict out_z, std::int32_t* __restrict out_pixel,
@@ -547,17 +580,17 @@ std::int64_t DepthCorrector::transform_rows(const Frame& f, int row_begin, int r
         const float row2 = f.h[7] * vf + f.h[8];
         const std::int64_t row_start = static_cast<std::int64_t>(v) * width;
         float* z_camera = z_camera_.data() + row_start;
-        if (f.depth.metres != nullptr) {
-            const float* in = f.depth.metres + row_start;
-            for (int u = 0; u < width; ++u) z_camera[u] = in[u];
-        } else {
-            const std::uint16_t* in = f.depth.units + row_start;
-            for (int u = 0; u < width; ++u) z_camera[u] = static_cast<float>(in[u]) * units_to_m;
-        }
-        const bool any_bad = transform_row(z_camera, x_fixed_.data() + row_start,
-                                           y_fixed_.data() + row_start, z_base_.data() + row_start,
-                                           inv_z_base_.data() + row_start,
-                                           drawable_.data() + row_start, width, map, row0, row1, row2);
+        std::int32_t* xs = x_fixed_.data() + row_start;
+        std::int32_t* ys = y_fixed_.data() + row_start;
+        float* zs = z_base_.data() + row_start;
+        float* izs = inv_z_base_.data() + row_start;
+        std::uint8_t* drawable = drawable_.data() + row_start;
+        const bool any_bad =
+            f.depth.metres != nullptr
+                ? transform_row_metres(f.depth.metres + row_start, z_camera, xs, ys, zs, izs,
+                                       drawable, width, map, row0, row1, row2)
+                : transform_row_units(f.depth.units + row_start, units_to_m, z_camera, xs, ys,
+                                      zs, izs, drawable, width, map, row0, row1, row2);
         if (any_bad && f.depth.metres != nullptr) {  // uint16 depth is never bad
             for (int u = 0; u < width; ++u) {
                 const float d = f.depth.metres[row_start + u];
@@ -566,18 +599,14 @@ std::int64_t DepthCorrector::transform_rows(const Frame& f, int row_begin, int r
         }
         // The base rows reached by each block's vertices, one column of the next block included
         // (the block's last quads use it), rounded outwards.
-        const std::int32_t* ys = y_fixed_.data() + row_start;
-        const std::uint8_t* drawable = drawable_.data() + row_start;
         for (int block = 0; block < blocks_per_row_; ++block) {
             const int begin = block * kBlockColumns;
             const int end = std::min(width, begin + kBlockColumns + 1);
             std::int32_t low = INT_MAX;
             std::int32_t high = INT_MIN;
-            for (int u = begin; u < end; ++u) {
-                if (drawable[u]) {
-                    low = std::min(low, ys[u]);
-                    high = std::max(high, ys[u]);
-                }
+            for (int u = begin; u < end; ++u) {  // branch-free, so that it vectorises
+                low = std::min(low, drawable[u] ? ys[u] : INT_MAX);
+                high = std::max(high, drawable[u] ? ys[u] : INT_MIN);
             }
             const std::size_t slot = static_cast<std::size_t>(v) * blocks_per_row_ + block;
             if (low > high) {
@@ -732,7 +761,6 @@ void DepthCorrector::draw_triangles(const Frame& f, int row, int block, int band
                       quad_end - column_begin, width, base_width, band_begin, band_end, th};
         QuadCandidates candidates;
         quad_candidates(in, candidates);
-        float scratch = kInfinity;  // where candidates without a pixel go, to stay branch-free
         for (int k = 0; k < in.count; ++k) {
             const std::int32_t flags = candidates.flags[k];
             if (flags & 1) {
@@ -740,8 +768,10 @@ void DepthCorrector::draw_triangles(const Frame& f, int row, int block, int band
                 continue;
             }
             for (int q = 0; q < QuadCandidates::kWindow; ++q) {
+                // A candidate without a pixel "stores" into its own slot: branch-free, and no
+                // chain of misses through one memory location.
                 const std::int32_t pixel = candidates.pixel[q][k];
-                float* target = pixel >= 0 ? depth_out + pixel : &scratch;
+                float* target = pixel >= 0 ? depth_out + pixel : &candidates.z[q][k];
                 const float z = candidates.z[q][k];
                 *target = z < *target ? z : *target;
             }
