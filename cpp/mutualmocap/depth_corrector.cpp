@@ -229,17 +229,33 @@ MUTUALMOCAP_CLONES bool transform_row_units(const std::uint16_t* in, float units
 }
 
 // Step 2b for a block of quads, vectorised: most quads cover at most a 2x2 window of pixel
-// centres, so each quad's four candidate pixels are tested against both triangles without
-// branches (selects only). Edge functions are evaluated in float on coordinates relative to the
-// window, which are small integers (|.| < 2^10, products < 2^21), so they are exact and equal to
-// the int64 ones of draw_triangle. Quads whose window is larger come back flagged for it.
+// centres, so each quad's four window pixels are tested against both triangles without branches
+// (selects only). Edge functions are evaluated in float on coordinates relative to the window,
+// which are small integers (|.| < 2^10, products < 2^21), so they are exact and equal to the
+// int64 ones of draw_triangle. Quads whose window is too small come back flagged for it.
+//
+// Two passes over the block keep each loop small enough to stay in registers (one big loop
+// spilled most of its values): the setup pass computes per triangle the edge functions at the
+// window's first pixel and their steps, the pixel pass (once per window pixel) tests and shades.
 struct QuadCandidates {
     static constexpr int kWindow = 4;  // (0,0), (1,0), (0,1), (1,1)
-    alignas(64) float z[kWindow][DepthCorrector::kBlockColumns];
-    alignas(64) std::int32_t pixel[kWindow][DepthCorrector::kBlockColumns];  // -1 = none
+    static constexpr int kN = DepthCorrector::kBlockColumns;
+    alignas(64) float z[kWindow][kN];
+    alignas(64) std::int32_t pixel[kWindow][kN];  // -1 = none
     // Bit 0: the window is too small for the quad (draw it with draw_triangle); bits 1 and 2:
-    // T1 and T2 pass the depth tests. int32, not bytes: byte stores stop the vectoriser.
-    alignas(64) std::int32_t flags[DepthCorrector::kBlockColumns];
+    // T1 and T2 pass the depth tests; bit 3: the window is used. int32, not bytes: byte stores
+    // stop the vectoriser.
+    alignas(64) std::int32_t flags[kN];
+    alignas(64) std::int32_t window_x[kN];
+    alignas(64) std::int32_t window_y[kN];
+    // Per triangle t (T1, T2): edges i = 0, 1, 2 opposite the triangle's vertices P0, P1, P2,
+    // sign-normalised so that inside is >= 0: value at the window's first pixel, step per pixel
+    // in x and in y, top-left status (0 or 1); twice the area (> 0 if drawable).
+    alignas(64) float edge[2][3][kN];
+    alignas(64) float edge_dx[2][3][kN];
+    alignas(64) float edge_dy[2][3][kN];
+    alignas(64) float area[2][kN];
+    alignas(64) std::int32_t top_left[2][3][kN];
 };
 
 struct QuadInputs {
@@ -258,93 +274,33 @@ struct QuadInputs {
     float threshold_m;
 };
 
-// One triangle set up for edge tests and depth at the window's pixels. Vertex coordinates are
-// relative to the window's first pixel centre, in 1/256 pixel, as floats. Scalar members only
-// (no arrays), so that the compiler keeps it all in registers and vectorises the quad loop.
-struct WindowTriangle {
-    float e12, e20, e01;                    // edge functions at the first pixel centre
-    float e12_dx, e12_dy, e20_dx, e20_dy, e01_dx, e01_dy;  // their steps per pixel
-    int tl12, tl20, tl01;                   // top-left status in the positive orientation
-    float area;                             // |twice the signed area|
-    float z0, z1, z2, iz0, iz1, iz2;
-};
-
-struct WindowHit {
-    float z;
-    int hit;
-};
-
-inline WindowTriangle window_triangle(float x0, float y0, float x1, float y1, float x2, float y2,
-                                      float z0, float z1, float z2, float iz0, float iz1,
-                                      float iz2) {
-    const float area_signed = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0);
-    // With a negative area the edges run backwards in the positive orientation (draw_triangle
-    // swaps p1 and p2): flip the edge functions and judge top-left on the reversed edges.
-    const float sign = area_signed < 0.0f ? -1.0f : 1.0f;
-    auto top_left = [sign](float xi, float yi, float xj, float yj) {
-        const float dx = (xj - xi) * sign;
-        const float dy = (yj - yi) * sign;
-        return (static_cast<int>(dy == 0.0f) & static_cast<int>(dx > 0.0f)) |
+// Edge i -> j, sign-normalised: returns E_ij at (0, 0) and stores its steps and top-left bit.
+// E_ij(p) = (xj - xi)(py - yi) - (yj - yi)(px - xi). With a negative area the edges run
+// backwards in the positive orientation (draw_triangle's view), so the top-left rule is judged
+// on the reversed edge.
+MUTUALMOCAP_ALWAYS_INLINE float setup_edge(float xi, float yi, float xj, float yj, float sign,
+                                           float& step_x, float& step_y, int& top_left) {
+    const float ex = xj - xi;
+    const float ey = yj - yi;
+    step_x = -ey * sign * static_cast<float>(kSubpixel);
+    step_y = ex * sign * static_cast<float>(kSubpixel);
+    const float dx = ex * sign;
+    const float dy = ey * sign;
+    top_left = (static_cast<int>(dy == 0.0f) & static_cast<int>(dx > 0.0f)) |
                static_cast<int>(dy < 0.0f);
-    };
-    const float step = static_cast<float>(kSubpixel) * sign;
-    WindowTriangle t;
-    // E_ij(p) = (xj - xi)(py - yi) - (yj - yi)(px - xi), at p = (0, 0).
-    t.e12 = ((x2 - x1) * (0.0f - y1) - (y2 - y1) * (0.0f - x1)) * sign;
-    t.e20 = ((x0 - x2) * (0.0f - y2) - (y0 - y2) * (0.0f - x2)) * sign;
-    t.e01 = ((x1 - x0) * (0.0f - y0) - (y1 - y0) * (0.0f - x0)) * sign;
-    t.e12_dx = -(y2 - y1) * step;
-    t.e12_dy = (x2 - x1) * step;
-    t.e20_dx = -(y0 - y2) * step;
-    t.e20_dy = (x0 - x2) * step;
-    t.e01_dx = -(y1 - y0) * step;
-    t.e01_dy = (x1 - x0) * step;
-    t.tl12 = top_left(x1, y1, x2, y2);
-    t.tl20 = top_left(x2, y2, x0, y0);
-    t.tl01 = top_left(x0, y0, x1, y1);
-    t.area = area_signed * sign;
-    t.z0 = z0;
-    t.z1 = z1;
-    t.z2 = z2;
-    t.iz0 = iz0;
-    t.iz1 = iz1;
-    t.iz2 = iz2;
-    return t;
-}
-
-// The triangle at the window pixel (dx, dy), dx, dy in {0, 1}: covered (top-left rule) and
-// its perspective-correct depth, exactly the vertex's own at a vertex (as draw_triangle).
-inline WindowHit window_sample(const WindowTriangle& t, float dx, float dy) {
-    const float w0 = t.e12 + dx * t.e12_dx + dy * t.e12_dy;
-    const float w1 = t.e20 + dx * t.e20_dx + dy * t.e20_dy;
-    const float w2 = t.e01 + dx * t.e01_dx + dy * t.e01_dy;
-    const int zero0 = static_cast<int>(w0 == 0.0f);
-    const int zero1 = static_cast<int>(w1 == 0.0f);
-    const int zero2 = static_cast<int>(w2 == 0.0f);
-    const int inside = (static_cast<int>(w0 > 0.0f) | (zero0 & t.tl12)) &
-                       (static_cast<int>(w1 > 0.0f) | (zero1 & t.tl20)) &
-                       (static_cast<int>(w2 > 0.0f) | (zero2 & t.tl01)) &
-                       static_cast<int>(t.area > 0.0f);
-    const float q_sum = w0 * t.iz0 + w1 * t.iz1 + w2 * t.iz2;
-    float z = t.area / (q_sum > 0.0f ? q_sum : 1.0f);
-    z = (zero1 & zero2) ? t.z0 : z;
-    z = (zero0 & zero2) ? t.z1 : z;
-    z = (zero0 & zero1) ? t.z2 : z;
-    return WindowHit{z, inside};
+    return (ex * (0.0f - yi) - ey * (0.0f - xi)) * sign;
 }
 
 // Restrict parameters (GCC honours restrict on parameters, not on locals): without them the
 // alias checks between every input and output exceed the vectoriser's limit.
-MUTUALMOCAP_CLONES void quad_candidates_kernel(const std::int32_t* __restrict xs, const std::int32_t* __restrict ys,
-                            const float* __restrict zs, const float* __restrict izs,
-                            const float* __restrict zc, const std::uint8_t* __restrict drawable,
-                            float* __restrict out_z, std::int32_t* __restrict out_pixel,
-                            std::int32_t* __restrict out_flags, const QuadInputs in) {
-    constexpr int kStride = DepthCorrector::kBlockColumns;
+MUTUALMOCAP_CLONES void quad_setup_kernel(const std::int32_t* __restrict xs,
+                                          const std::int32_t* __restrict ys,
+                                          const float* __restrict zc,
+                                          const std::uint8_t* __restrict drawable,
+                                          QuadCandidates* __restrict out, const QuadInputs in) {
     const float th = in.threshold_m;
     const int w = in.row_stride;
-    // int indices (images are at most 16384^2 < 2^31 pixels): mixing 64-bit lanes in stops
-    // the vectoriser.
+    // int indices (images are at most 16384^2 < 2^31 pixels): 64-bit lanes stop the vectoriser.
     const int first = static_cast<int>(in.first);
     for (int k = 0; k < in.count; ++k) {
         const int a = first + k, b = a + 1, c = a + w, d = c + 1;
@@ -372,43 +328,106 @@ MUTUALMOCAP_CLONES void quad_candidates_kernel(const std::int32_t* __restrict xs
         const std::int32_t sy1 = max_y >> kSubpixelBits;
         const int any = (t1 | t2) & static_cast<int>(sx0 <= sx1) & static_cast<int>(sy0 <= sy1);
         const int small = static_cast<int>(sx1 - sx0 <= 1) & static_cast<int>(sy1 - sy0 <= 1);
-        out_flags[k] = (any & (small ^ 1)) | (t1 << 1) | (t2 << 2);
         const int use = any & small;
-        // Relative coordinates; meaningless (but finite and unused) when !use.
+        out->flags[k] = (any & (small ^ 1)) | (t1 << 1) | (t2 << 2) | (use << 3);
+        out->window_x[k] = sx0;
+        out->window_y[k] = sy0;
+        // Coordinates relative to the window's first pixel; meaningless (but finite and
+        // unused) when !use.
         const std::int32_t ox = sx0 * kSubpixel, oy = sy0 * kSubpixel;
         const float fxa = static_cast<float>(use ? xa - ox : 0), fya = static_cast<float>(use ? ya - oy : 0);
         const float fxb = static_cast<float>(use ? xb - ox : 0), fyb = static_cast<float>(use ? yb - oy : 0);
         const float fxc = static_cast<float>(use ? xc - ox : 0), fyc = static_cast<float>(use ? yc - oy : 0);
         const float fxd = static_cast<float>(use ? xd - ox : 0), fyd = static_cast<float>(use ? yd - oy : 0);
-        const WindowTriangle tri1 = window_triangle(fxa, fya, fxb, fyb, fxd, fyd, zs[a], zs[b],
-                                                    zs[d], izs[a], izs[b], izs[d]);
-        const WindowTriangle tri2 = window_triangle(fxa, fya, fxd, fyd, fxc, fyc, zs[a], zs[d],
-                                                    zs[c], izs[a], izs[d], izs[c]);
-#pragma GCC unroll 4
-        for (int q = 0; q < QuadCandidates::kWindow; ++q) {
-            const float dx = static_cast<float>(q & 1);
-            const float dy = static_cast<float>(q >> 1);
-            const WindowHit h1 = window_sample(tri1, dx, dy);
-            const WindowHit h2 = window_sample(tri2, dx, dy);
-            const std::int32_t px = sx0 + (q & 1);
-            const std::int32_t py = sy0 + (q >> 1);
-            const int in_image = static_cast<int>(px >= 0) & static_cast<int>(px < in.base_width) &
-                                 static_cast<int>(py >= in.band_begin) &
-                                 static_cast<int>(py < in.band_end);
-            const int hit1 = h1.hit & t1;
-            const int hit2 = h2.hit & t2;
-            // T1 before T2 with strict-less replacement: T2 only where it is strictly nearer.
-            const int take2 = hit2 & ((hit1 ^ 1) | static_cast<int>(h2.z < h1.z));
-            const int hit = use & in_image & (hit1 | hit2);
-            out_z[q * kStride + k] = take2 ? h2.z : h1.z;
-            out_pixel[q * kStride + k] = hit ? py * in.base_width + px : -1;
+        // T1 = (a, b, d), T2 = (a, d, c); edge i is opposite vertex Pi: 12, 20, 01.
+        const float v[2][3][2] = {{{fxa, fya}, {fxb, fyb}, {fxd, fyd}},
+                                  {{fxa, fya}, {fxd, fyd}, {fxc, fyc}}};
+        const int drawn[2] = {t1, t2};
+#pragma GCC unroll 2
+        for (int t = 0; t < 2; ++t) {
+            const float x0 = v[t][0][0], y0 = v[t][0][1];
+            const float x1 = v[t][1][0], y1 = v[t][1][1];
+            const float x2 = v[t][2][0], y2 = v[t][2][1];
+            const float area_signed = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0);
+            const float sign = area_signed < 0.0f ? -1.0f : 1.0f;
+            out->edge[t][0][k] = setup_edge(x1, y1, x2, y2, sign, out->edge_dx[t][0][k],
+                                            out->edge_dy[t][0][k], out->top_left[t][0][k]);
+            out->edge[t][1][k] = setup_edge(x2, y2, x0, y0, sign, out->edge_dx[t][1][k],
+                                            out->edge_dy[t][1][k], out->top_left[t][1][k]);
+            out->edge[t][2][k] = setup_edge(x0, y0, x1, y1, sign, out->edge_dx[t][2][k],
+                                            out->edge_dy[t][2][k], out->top_left[t][2][k]);
+            out->area[t][k] = drawn[t] ? area_signed * sign : 0.0f;
         }
     }
 }
 
+// Window pixel (kDx, kDy) of every quad in the block: covered by T1 or T2 (top-left rule),
+// perspective-correct depth (exactly the vertex's own at a vertex, as draw_triangle), T1 before
+// T2 with strict-less replacement.
+template <int kDx, int kDy>
+MUTUALMOCAP_ALWAYS_INLINE void quad_pixel(const float* __restrict zs, const float* __restrict izs,
+                                          const QuadCandidates* __restrict out,
+                                          float* __restrict z_out, std::int32_t* __restrict pixel_out,
+                                          const QuadInputs& in) {
+    const int w = in.row_stride;
+    const int first = static_cast<int>(in.first);
+    for (int k = 0; k < in.count; ++k) {
+        const int a = first + k, b = a + 1, c = a + w, d = c + 1;
+        float best_z = 0.0f;
+        int best_hit = 0;
+        // Vertex indices of T1 = (a, b, d) and T2 = (a, d, c).
+        const int index[2][3] = {{a, b, d}, {a, d, c}};
+#pragma GCC unroll 2
+        for (int t = 0; t < 2; ++t) {
+            float weight[3];
+            int zero[3];
+            int inside = static_cast<int>(out->area[t][k] > 0.0f);
+#pragma GCC unroll 3
+            for (int i = 0; i < 3; ++i) {
+                weight[i] = out->edge[t][i][k] + (kDx ? out->edge_dx[t][i][k] : 0.0f) +
+                            (kDy ? out->edge_dy[t][i][k] : 0.0f);
+                zero[i] = static_cast<int>(weight[i] == 0.0f);
+                inside &= static_cast<int>(weight[i] > 0.0f) | (zero[i] & out->top_left[t][i][k]);
+            }
+            const float z0 = zs[index[t][0]], z1 = zs[index[t][1]], z2 = zs[index[t][2]];
+            const float q_sum = weight[0] * izs[index[t][0]] + weight[1] * izs[index[t][1]] +
+                                weight[2] * izs[index[t][2]];
+            float z = out->area[t][k] / (q_sum > 0.0f ? q_sum : 1.0f);
+            z = (zero[1] & zero[2]) ? z0 : z;
+            z = (zero[0] & zero[2]) ? z1 : z;
+            z = (zero[0] & zero[1]) ? z2 : z;
+            // T2 replaces T1 only where strictly nearer.
+            const int take = inside & ((best_hit ^ 1) | static_cast<int>(z < best_z));
+            best_z = take ? z : best_z;
+            best_hit |= inside;
+        }
+        const std::int32_t px = out->window_x[k] + kDx;
+        const std::int32_t py = out->window_y[k] + kDy;
+        const int in_image = static_cast<int>(px >= 0) & static_cast<int>(px < in.base_width) &
+                             static_cast<int>(py >= in.band_begin) &
+                             static_cast<int>(py < in.band_end);
+        const int hit = ((out->flags[k] >> 3) & 1) & in_image & best_hit;
+        z_out[k] = best_z;
+        pixel_out[k] = hit ? py * in.base_width + px : -1;
+    }
+}
+
+// The setup is read through one pointer and the results written through others (disjoint
+// members of the same object), so that the vectoriser sees no aliasing.
+template <int kDx, int kDy>
+MUTUALMOCAP_CLONES void quad_pixel_kernel(const float* __restrict zs, const float* __restrict izs,
+                                          const QuadCandidates* __restrict setup,
+                                          float* __restrict z_out,
+                                          std::int32_t* __restrict pixel_out, const QuadInputs in) {
+    quad_pixel<kDx, kDy>(zs, izs, setup, z_out, pixel_out, in);
+}
+
 void quad_candidates(const QuadInputs& in, QuadCandidates& out) {
-    quad_candidates_kernel(in.xs, in.ys, in.zs, in.inv_zs, in.z_camera, in.drawable, &out.z[0][0],
-                           &out.pixel[0][0], out.flags, in);
+    quad_setup_kernel(in.xs, in.ys, in.z_camera, in.drawable, &out, in);
+    quad_pixel_kernel<0, 0>(in.zs, in.inv_zs, &out, out.z[0], out.pixel[0], in);
+    quad_pixel_kernel<1, 0>(in.zs, in.inv_zs, &out, out.z[1], out.pixel[1], in);
+    quad_pixel_kernel<0, 1>(in.zs, in.inv_zs, &out, out.z[2], out.pixel[2], in);
+    quad_pixel_kernel<1, 1>(in.zs, in.inv_zs, &out, out.z[3], out.pixel[3], in);
 }
 
 inline bool within(float a, float b, float threshold) { return std::fabs(a - b) <= threshold; }
@@ -678,28 +697,38 @@ void DepthCorrector::draw_points(const Frame& f, int row, int block, int band_be
     std::uint8_t* colour_out = f.colour_out;
     const float th = f.threshold_m;
 
-    // Step 2a: points, to their nearest pixel.
+    // Step 2a: points, to their nearest pixel. Without colour this is branch-free: a point that
+    // draws nothing "stores" into a scratch cell of its own.
+    float scratch[kBlockColumns];
+    if constexpr (!kColour) std::fill(scratch, scratch + kBlockColumns, kInfinity);
     for (int u = column_begin; u < column_end; ++u) {
         const std::int64_t i = row_start + u;
-        if (!drawable[i]) continue;
         const std::int64_t x = floor_pixel(xs[i] + kSubpixel / 2);
         const std::int64_t y = floor_pixel(ys[i] + kSubpixel / 2);
-        if (x < 0 || x >= base_width || y < band_begin || y >= band_end) continue;
-        const std::int64_t pixel = y * base_width + x;
-        const std::uint8_t* colour = kColour ? f.colour + 3 * i : nullptr;
-        if constexpr (kMesh) {
-            // Held by a point (negative): the nearer wins. Held by a triangle: the point wins
-            // only if it is nearer by more than the threshold (a different surface in front).
-            const float held = depth_out[pixel];
-            const float z = zs[i];
-            if (held < 0.0f ? z < -held : z < held - th) {
-                depth_out[pixel] = -zs[i];
-                if constexpr (kColour) {
-                    for (int c = 0; c < 3; ++c) colour_out[3 * pixel + c] = colour[c];
-                }
+        const bool inside = drawable[i] && x >= 0 && x < base_width && y >= band_begin &&
+                            y < band_end;
+        const float z = zs[i];
+        if constexpr (!kColour) {
+            float* target = inside ? depth_out + (y * base_width + x) : &scratch[u - column_begin];
+            const float held = *target;
+            if constexpr (kMesh) {
+                // Held by a point (negative): the nearer wins. Held by a triangle: the point
+                // wins only if nearer by more than the threshold (a surface in front).
+                const bool wins = held < 0.0f ? z < -held : z < held - th;
+                *target = wins ? -z : held;
+            } else {
+                *target = z < held ? z : held;
             }
         } else {
-            store<kColour>(zs[i], colour, pixel, depth_out, colour_out);
+            if (!inside) continue;
+            const std::int64_t pixel = y * base_width + x;
+            const std::uint8_t* colour = f.colour + 3 * i;
+            const float held = depth_out[pixel];
+            const bool wins = kMesh ? (held < 0.0f ? z < -held : z < held - th) : z < held;
+            if (wins) {
+                depth_out[pixel] = kMesh ? -z : z;
+                for (int c = 0; c < 3; ++c) colour_out[3 * pixel + c] = colour[c];
+            }
         }
     }
 }
