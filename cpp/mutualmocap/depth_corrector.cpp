@@ -302,7 +302,9 @@ MUTUALMOCAP_CLONES void quad_setup_kernel(const std::int32_t* __restrict xs,
     const int w = in.row_stride;
     // int indices (images are at most 16384^2 < 2^31 pixels): 64-bit lanes stop the vectoriser.
     const int first = static_cast<int>(in.first);
-    for (int k = 0; k < in.count; ++k) {
+    // Always a whole block (a constant trip count: no scalar epilogue); quads past in.count
+    // read the vertex padding or the next row and are ignored by the caller.
+    for (int k = 0; k < QuadCandidates::kN; ++k) {
         const int a = first + k, b = a + 1, c = a + w, d = c + 1;
         const float za = zc[a], zb = zc[b], zcc = zc[c], zd = zc[d];
         const int paper = static_cast<int>(za > 0.0f) & static_cast<int>(zb > 0.0f) &
@@ -371,7 +373,7 @@ MUTUALMOCAP_ALWAYS_INLINE void quad_pixel(const float* __restrict zs, const floa
                                           const QuadInputs& in) {
     const int w = in.row_stride;
     const int first = static_cast<int>(in.first);
-    for (int k = 0; k < in.count; ++k) {
+    for (int k = 0; k < QuadCandidates::kN; ++k) {  // a whole block, as quad_setup_kernel
         const int a = first + k, b = a + 1, c = a + w, d = c + 1;
         float best_z = 0.0f;
         int best_hit = 0;
@@ -450,13 +452,17 @@ DepthCorrector::DepthCorrector(const Intrinsics& camera, const Intrinsics& base,
                                     std::to_string(threads));
     }
     pool_ = std::make_unique<ThreadPool>(threads);
+    // Padding after the last row: the quad kernels always read whole blocks of quads, up to
+    // kBlockColumns + 1 vertices past a row's end and one row down. Zero-initialised, never
+    // written, so the padding is never drawable.
     const std::size_t pixels = static_cast<std::size_t>(camera_.width) * camera_.height;
-    x_fixed_.resize(pixels);
-    y_fixed_.resize(pixels);
-    z_base_.resize(pixels);
-    inv_z_base_.resize(pixels);
-    z_camera_.resize(pixels);
-    drawable_.resize(pixels);
+    const std::size_t padded = pixels + camera_.width + kBlockColumns + 2;
+    x_fixed_.assign(padded, 0);
+    y_fixed_.assign(padded, 0);
+    z_base_.assign(padded, 1.0f);
+    inv_z_base_.assign(padded, 1.0f);
+    z_camera_.assign(padded, 0.0f);
+    drawable_.assign(padded, 0);
     blocks_per_row_ = (camera_.width + kBlockColumns - 1) / kBlockColumns;
     block_row_min_.resize(static_cast<std::size_t>(blocks_per_row_) * camera_.height);
     block_row_max_.resize(block_row_min_.size());
