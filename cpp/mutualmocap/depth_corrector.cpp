@@ -803,12 +803,11 @@ void DepthCorrector::draw_triangles(const Frame& f, int row, int block, int band
                 continue;
             }
             for (int q = 0; q < QuadCandidates::kWindow; ++q) {
-                // A candidate without a pixel "stores" into its own slot: branch-free, and no
-                // chain of misses through one memory location.
+                // (Branching on misses measured faster than a branch-free store to a slot.)
                 const std::int32_t pixel = candidates.pixel[q][k];
-                float* target = pixel >= 0 ? depth_out + pixel : &candidates.z[q][k];
+                if (pixel < 0) continue;
                 const float z = candidates.z[q][k];
-                *target = z < *target ? z : *target;
+                if (z < depth_out[pixel]) depth_out[pixel] = z;
             }
         }
     }
