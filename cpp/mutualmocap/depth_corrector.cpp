@@ -463,6 +463,11 @@ DepthCorrector::DepthCorrector(const Intrinsics& camera, const Intrinsics& base,
     inv_z_base_.assign(padded, 1.0f);
     z_camera_.assign(padded, 0.0f);
     drawable_.assign(padded, 0);
+    if (fill_ == FillMode::kMesh) {
+        const std::size_t base_pixels = static_cast<std::size_t>(base_.width) * base_.height;
+        point_depth_.assign(base_pixels, 0.0f);
+        point_colour_.assign(3 * base_pixels, 0);
+    }
     blocks_per_row_ = (camera_.width + kBlockColumns - 1) / kBlockColumns;
     block_row_min_.resize(static_cast<std::size_t>(blocks_per_row_) * camera_.height);
     block_row_max_.resize(block_row_min_.size());
@@ -655,41 +660,51 @@ void DepthCorrector::draw_band(const Frame& f, int band_begin, int band_end) {
         std::fill(f.colour_out + 3 * band_begin * base_width,
                   f.colour_out + 3 * band_end * base_width, std::uint8_t{0});
     }
+    // In mesh mode points go to buffers of their own and are merged at the end: a point takes
+    // the pixel if no triangle covers it or if it is nearer than the triangles' depth by more
+    // than the threshold (docs/correction.md). The same result as drawing every point after
+    // every triangle, but each block's points are drawn while the block is in cache.
+    float* point_depth = kMesh ? point_depth_.data() : depth_out;
+    std::uint8_t* point_colour = kMesh ? point_colour_.data() : f.colour_out;
+    if constexpr (kMesh) {
+        std::fill(point_depth + band_begin * base_width, point_depth + band_end * base_width,
+                  kInfinity);
+    }
     const int height = camera_.height;
-    // Triangles first (mesh), then points: in mesh mode a point only fills a pixel that no
-    // triangle covers (a point is up to half a pixel off the pixel centre, so where a triangle
-    // covers the pixel its interpolated depth is the better one). Points own their pixels by
-    // storing -z while this band is drawn.
-    for (int pass = kMesh ? 0 : 1; pass < 2; ++pass) {
-        for (int row = 0; row < height; ++row) {
-            for (int block = 0; block < blocks_per_row_; ++block) {
-                const std::size_t slot = static_cast<std::size_t>(row) * blocks_per_row_ + block;
-                std::int32_t low = block_row_min_[slot];
-                std::int32_t high = block_row_max_[slot];
-                if (pass == 0) {
-                    if (row + 1 >= height) continue;
-                    low = std::min(low, block_row_min_[slot + blocks_per_row_]);
-                    high = std::max(high, block_row_max_[slot + blocks_per_row_]);
-                }
-                if (high < band_begin || low >= band_end) continue;
-                if (pass == 0) {
-                    draw_triangles<kColour>(f, row, block, band_begin, band_end);
-                } else {
-                    draw_points<kMesh, kColour>(f, row, block, band_begin, band_end);
+    for (int row = 0; row < height; ++row) {
+        for (int block = 0; block < blocks_per_row_; ++block) {
+            const std::size_t slot = static_cast<std::size_t>(row) * blocks_per_row_ + block;
+            std::int32_t low = block_row_min_[slot];
+            std::int32_t high = block_row_max_[slot];
+            const bool quads = kMesh && row + 1 < height;
+            if (quads) {
+                low = std::min(low, block_row_min_[slot + blocks_per_row_]);
+                high = std::max(high, block_row_max_[slot + blocks_per_row_]);
+            }
+            if (high < band_begin || low >= band_end) continue;
+            if (quads) draw_triangles<kColour>(f, row, block, band_begin, band_end);
+            draw_points<kColour>(f, row, block, band_begin, band_end, point_depth, point_colour);
+        }
+    }
+    const float th = f.threshold_m;
+    for (std::int64_t p = band_begin * base_width; p < band_end * base_width; ++p) {
+        float z = depth_out[p];
+        if constexpr (kMesh) {
+            const float point = point_depth[p];
+            if (point < z - th) {
+                z = point;
+                if constexpr (kColour) {
+                    for (int c = 0; c < 3; ++c) f.colour_out[3 * p + c] = point_colour[3 * p + c];
                 }
             }
         }
+        depth_out[p] = z == kInfinity ? 0.0f : z;
     }
-    for (std::int64_t p = band_begin * base_width; p < band_end * base_width; ++p) {
-        const float z = depth_out[p];
-        depth_out[p] = z == kInfinity ? 0.0f : std::fabs(z);
-    }
-
 }
 
-template <bool kMesh, bool kColour>
-void DepthCorrector::draw_points(const Frame& f, int row, int block, int band_begin,
-                                int band_end) {
+template <bool kColour>
+void DepthCorrector::draw_points(const Frame& f, int row, int block, int band_begin, int band_end,
+                                 float* depth_out, std::uint8_t* colour_out) {
     const int width = camera_.width;
     const int base_width = base_.width;
     const int column_begin = block * kBlockColumns;
@@ -699,12 +714,8 @@ void DepthCorrector::draw_points(const Frame& f, int row, int block, int band_be
     const std::int32_t* ys = y_fixed_.data();
     const float* zs = z_base_.data();
     const std::uint8_t* drawable = drawable_.data();
-    float* depth_out = f.depth_out;
-    std::uint8_t* colour_out = f.colour_out;
-    const float th = f.threshold_m;
-
-    // Step 2a: points, to their nearest pixel. Without colour this is branch-free: a point that
-    // draws nothing "stores" into a scratch cell of its own.
+    // Step 2a: points, to their nearest pixel, nearest wins. Without colour this is
+    // branch-free: a point that draws nothing "stores" into a scratch cell of its own.
     float scratch[kBlockColumns];
     if constexpr (!kColour) std::fill(scratch, scratch + kBlockColumns, kInfinity);
     for (int u = column_begin; u < column_end; ++u) {
@@ -716,24 +727,13 @@ void DepthCorrector::draw_points(const Frame& f, int row, int block, int band_be
         const float z = zs[i];
         if constexpr (!kColour) {
             float* target = inside ? depth_out + (y * base_width + x) : &scratch[u - column_begin];
-            const float held = *target;
-            if constexpr (kMesh) {
-                // Held by a point (negative): the nearer wins. Held by a triangle: the point
-                // wins only if nearer by more than the threshold (a surface in front).
-                const bool wins = held < 0.0f ? z < -held : z < held - th;
-                *target = wins ? -z : held;
-            } else {
-                *target = z < held ? z : held;
-            }
+            *target = z < *target ? z : *target;
         } else {
             if (!inside) continue;
             const std::int64_t pixel = y * base_width + x;
-            const std::uint8_t* colour = f.colour + 3 * i;
-            const float held = depth_out[pixel];
-            const bool wins = kMesh ? (held < 0.0f ? z < -held : z < held - th) : z < held;
-            if (wins) {
-                depth_out[pixel] = kMesh ? -z : z;
-                for (int c = 0; c < 3; ++c) colour_out[3 * pixel + c] = colour[c];
+            if (z < depth_out[pixel]) {
+                depth_out[pixel] = z;
+                for (int c = 0; c < 3; ++c) colour_out[3 * pixel + c] = f.colour[3 * i + c];
             }
         }
     }

@@ -78,8 +78,9 @@ private:
     std::int64_t transform_rows(const Frame& frame, int row_begin, int row_end);
     template <bool kMesh, bool kColour>
     void draw_band(const Frame& frame, int band_begin, int band_end);
-    template <bool kMesh, bool kColour>
-    void draw_points(const Frame& frame, int row, int block, int band_begin, int band_end);
+    template <bool kColour>
+    void draw_points(const Frame& frame, int row, int block, int band_begin, int band_end,
+                     float* depth_out, std::uint8_t* colour_out);
     template <bool kColour>
     void draw_triangles(const Frame& frame, int row, int block, int band_begin, int band_end);
 
@@ -101,6 +102,9 @@ private:
     int blocks_per_row_ = 0;
     std::vector<std::int32_t> block_row_min_;
     std::vector<std::int32_t> block_row_max_;
+    // Mesh mode: the points' own z-buffer (base image), merged with the triangles' at the end.
+    std::vector<float> point_depth_;
+    std::vector<std::uint8_t> point_colour_;
     // First bad input pixel found by each transform task (-1 = none).
     std::vector<std::int64_t> first_bad_pixel_;
 };
