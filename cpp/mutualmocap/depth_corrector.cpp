@@ -82,7 +82,10 @@ void draw_triangle(Vertex p0, Vertex p1, Vertex p2, int width, std::int64_t x_be
                    float* depth_out, std::uint8_t* colour_out) {
     std::int64_t area = (p1.x - p0.x) * (p2.y - p0.y) - (p1.y - p0.y) * (p2.x - p0.x);
     if (area == 0) return;
-    if (area < 0) {
+    // Positive orientation by swapping P1 and P2; the depth sums below still add the terms in
+    // the original vertex order, as the vectorised window kernel does, so both agree exactly.
+    const bool swapped = area < 0;
+    if (swapped) {
         std::swap(p1, p2);
         area = -area;
     }
@@ -120,7 +123,7 @@ void draw_triangle(Vertex p0, Vertex p1, Vertex p2, int width, std::int64_t x_be
             const float q0 = static_cast<float>(w0) * p0.inv_z;
             const float q1 = static_cast<float>(w1) * p1.inv_z;
             const float q2 = static_cast<float>(w2) * p2.inv_z;
-            const float q = q0 + q1 + q2;
+            const float q = swapped ? q0 + q2 + q1 : q0 + q1 + q2;
             const float z = area_f / q;
             if (z < depth_out[pixel]) {
                 depth_out[pixel] = z;

@@ -244,10 +244,9 @@ TEST(Fuzz, RandomCasesKeepInvariants) {
             ASSERT_LE(static_cast<std::size_t>(splat_filled), inputs) << what;
         }
         with_output += splat_filled > 0;
-        // Colour changes only the colour: the depth is the same without it. Not bit-equal: the
-        // colour path rasterises with draw_triangle, the depth-only path with the vectorised
-        // kernel, and for mirrored (negative-area) triangles they sum the barycentric terms in
-        // a different order (seen: 1.20144796 vs 1.20144784). The spec fixes neither order.
+        // Colour changes only the colour: the depth is bit-identical without it, although the
+        // colour path rasterises with draw_triangle and the depth-only path with the vectorised
+        // window kernel (both sum the barycentric terms in the original vertex order).
         if (c.colour) {
             Case plain = c;
             plain.colour = false;
@@ -256,7 +255,7 @@ TEST(Fuzz, RandomCasesKeepInvariants) {
                 const Result& first = mode == FillMode::kMesh ? mesh : splat;
                 for (std::size_t p = 0; p < bare.depth.size(); ++p) {
                     const float a = bare.depth[p], b = first.depth[p];
-                    if ((a == 0.0f) != (b == 0.0f) || std::fabs(a - b) > 1e-6f * std::max(a, b)) {
+                    if (a != b) {
                         ADD_FAILURE() << what << (mode == FillMode::kMesh ? " mesh" : " splat")
                                       << ": depth differs with and without colour at pixel "
                                       << p << ": " << std::setprecision(9) << bare.depth[p]
