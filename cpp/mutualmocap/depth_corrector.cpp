@@ -31,6 +31,19 @@ struct DepthCorrector::Frame {
 
 namespace {
 
+// The hot loops are written to vectorise; GCC also clones them for AVX-512 and AVX2 and picks
+// the best the CPU has when the library loads (results are identical: no FMA contraction).
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+#define MUTUALMOCAP_CLONES __attribute__((target_clones("arch=x86-64-v4", "avx2", "default")))
+#else
+#define MUTUALMOCAP_CLONES
+#endif
+#if defined(__GNUC__) || defined(__clang__)
+#define MUTUALMOCAP_ALWAYS_INLINE inline __attribute__((always_inline))
+#else
+#define MUTUALMOCAP_ALWAYS_INLINE inline
+#endif
+
 constexpr int kSubpixelBits = 8;
 constexpr std::int32_t kSubpixel = 1 << kSubpixelBits;
 constexpr float kInfinity = std::numeric_limits<float>::infinity();
@@ -141,15 +154,8 @@ void draw_triangle(Vertex p0, Vertex p1, Vertex p2, int width, std::int64_t x_be
     }
 }
 
-
 // The per-pixel part of step 1 for one row (docs/correction.md). Restrict pointers and
-// branch-free code (bitwise & and |, selects) so that it vectorises; cloned for AVX2 where the
-// compiler can, chosen at load time.
-#if defined(__GNUC__) || defined(__clang__)
-#define MUTUALMOCAP_ALWAYS_INLINE inline __attribute__((always_inline))
-#else
-#define MUTUALMOCAP_ALWAYS_INLINE inline
-#endif
+// branch-free code (bitwise & and |, selects) so that it vectorises.
 
 struct RowMap {
     float h00, h10, h20, e0, e1, e2, guard_x, guard_y;
@@ -206,14 +212,7 @@ MUTUALMOCAP_ALWAYS_INLINE bool transform_row(
     return any_bad != 0;
 }
 
-// The two instantiations, cloned for AVX-512 and AVX2 where the compiler can (the best one is
-// chosen when the library loads).
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
-#define MUTUALMOCAP_CLONES __attribute__((target_clones("arch=x86-64-v4", "avx2", "default")))
-#else
-#define MUTUALMOCAP_CLONES
-#endif
-
+// The two instantiations of the vertex map: float metres and uint16 units.
 MUTUALMOCAP_CLONES bool transform_row_metres(const float* in, float* z_camera, std::int32_t* xs,
                                              std::int32_t* ys, float* zs, float* izs,
                                              std::uint8_t* drawable, int width, const RowMap map,
@@ -427,15 +426,18 @@ MUTUALMOCAP_CLONES void quad_pixel_kernel(const float* __restrict zs, const floa
     quad_pixel<kDx, kDy>(zs, izs, setup, z_out, pixel_out, in);
 }
 
-void quad_candidates(const QuadInputs& in, QuadCandidates& out) {
+void quad_setup(const QuadInputs& in, QuadCandidates& out) {
     quad_setup_kernel(in.xs, in.ys, in.z_camera, in.drawable, &out, in);
+}
+
+void quad_candidates(const QuadInputs& in, QuadCandidates& out) {
+    quad_setup(in, out);
     quad_pixel_kernel<0, 0>(in.zs, in.inv_zs, &out, out.z[0], out.pixel[0], in);
     quad_pixel_kernel<1, 0>(in.zs, in.inv_zs, &out, out.z[1], out.pixel[1], in);
     quad_pixel_kernel<0, 1>(in.zs, in.inv_zs, &out, out.z[2], out.pixel[2], in);
     quad_pixel_kernel<1, 1>(in.zs, in.inv_zs, &out, out.z[3], out.pixel[3], in);
 }
 
-inline bool within(float a, float b, float threshold) { return std::fabs(a - b) <= threshold; }
 
 }  // namespace
 
@@ -474,6 +476,7 @@ DepthCorrector::DepthCorrector(const Intrinsics& camera, const Intrinsics& base,
     blocks_per_row_ = (camera_.width + kBlockColumns - 1) / kBlockColumns;
     block_row_min_.resize(static_cast<std::size_t>(blocks_per_row_) * camera_.height);
     block_row_max_.resize(block_row_min_.size());
+    block_vertices_.resize(block_row_min_.size());
 }
 
 DepthCorrector::~DepthCorrector() = default;
@@ -579,10 +582,10 @@ void DepthCorrector::correct(const DepthImage& depth, const ColourImage& colour,
     }
 
     const int bands = threads;
-    const int base_height = base_.height;
+    split_bands(bands);
     pool_->run(bands, [&](int band) {
-        const int begin = static_cast<int>(static_cast<std::int64_t>(base_height) * band / bands);
-        const int end = static_cast<int>(static_cast<std::int64_t>(base_height) * (band + 1) / bands);
+        const int begin = band_begin_[band];
+        const int end = band_begin_[band + 1];
         const bool mesh = fill_ == FillMode::kMesh;
         const bool with_colour = frame.colour != nullptr;
         if (mesh && with_colour) draw_band<true, true>(frame, begin, end);
@@ -590,6 +593,31 @@ void DepthCorrector::correct(const DepthImage& depth, const ColourImage& colour,
         else if (with_colour) draw_band<false, true>(frame, begin, end);
         else draw_band<false, false>(frame, begin, end);
     });
+}
+
+// Output-row bands of about equal work, one per thread: each block's drawable vertices count
+// at the middle of the base rows the block reaches (the corrected image is often emptier at the top or the
+// bottom, so equal numbers of rows would leave one thread idle). Any split gives the same output.
+void DepthCorrector::split_bands(int bands) {
+    const int base_height = base_.height;
+    band_begin_.assign(static_cast<std::size_t>(bands) + 1, base_height);
+    band_begin_[0] = 0;
+    if (bands == 1) return;
+    row_work_.assign(static_cast<std::size_t>(base_height), 0);
+    std::int64_t total = 0;
+    for (std::size_t slot = 0; slot < block_row_min_.size(); ++slot) {
+        const std::int64_t low = block_row_min_[slot], high = block_row_max_[slot];
+        if (low > high || high < 0 || low >= base_height) continue;
+        const std::int64_t middle = std::min<std::int64_t>(std::max<std::int64_t>((low + high) / 2, 0), base_height - 1);
+        row_work_[middle] += block_vertices_[slot];
+        total += block_vertices_[slot];
+    }
+    std::int64_t seen = 0;
+    int band = 1;
+    for (int row = 0; row < base_height && band < bands; ++row) {
+        seen += row_work_[row];
+        while (band < bands && seen * bands >= total * band) band_begin_[band++] = row + 1;
+    }
 }
 
 // Step 1 for rows [row_begin, row_end): vertices, and the base rows each block reaches.
@@ -637,11 +665,14 @@ std::int64_t DepthCorrector::transform_rows(const Frame& f, int row_begin, int r
             const int end = std::min(width, begin + kBlockColumns + 1);
             std::int32_t low = INT_MAX;
             std::int32_t high = INT_MIN;
+            std::int32_t count = 0;
             for (int u = begin; u < end; ++u) {  // branch-free, so that it vectorises
                 low = std::min(low, drawable[u] ? ys[u] : INT_MAX);
                 high = std::max(high, drawable[u] ? ys[u] : INT_MIN);
+                count += drawable[u];
             }
             const std::size_t slot = static_cast<std::size_t>(v) * blocks_per_row_ + block;
+            block_vertices_[slot] = count;
             if (low > high) {
                 block_row_min_[slot] = INT_MAX;
                 block_row_max_[slot] = INT_MIN;
@@ -685,8 +716,8 @@ void DepthCorrector::draw_band(const Frame& f, int band_begin, int band_end) {
                 high = std::max(high, block_row_max_[slot + blocks_per_row_]);
             }
             if (high < band_begin || low >= band_end) continue;
-            if (quads) draw_triangles<kColour>(f, row, block, band_begin, band_end);
-            draw_points<kColour>(f, row, block, band_begin, band_end, point_depth, point_colour);
+            draw_block<kMesh, kColour>(f, row, block, band_begin, band_end, point_depth,
+                                       point_colour);
         }
     }
     const float th = f.threshold_m;
@@ -705,9 +736,11 @@ void DepthCorrector::draw_band(const Frame& f, int band_begin, int band_end) {
     }
 }
 
-template <bool kColour>
-void DepthCorrector::draw_points(const Frame& f, int row, int block, int band_begin, int band_end,
-                                 float* depth_out, std::uint8_t* colour_out) {
+// Step 2 for one block of input row `row`: its quads' triangles (mesh) into f.depth_out, then its
+// points into point_depth / point_colour (the output itself in splat mode).
+template <bool kMesh, bool kColour>
+void DepthCorrector::draw_block(const Frame& f, int row, int block, int band_begin, int band_end,
+                                float* point_depth, std::uint8_t* point_colour) {
     const int width = camera_.width;
     const int base_width = base_.width;
     const int column_begin = block * kBlockColumns;
@@ -717,6 +750,58 @@ void DepthCorrector::draw_points(const Frame& f, int row, int block, int band_be
     const std::int32_t* ys = y_fixed_.data();
     const float* zs = z_base_.data();
     const std::uint8_t* drawable = drawable_.data();
+
+    // Step 2b: the quads whose top-left corner is in this block.
+    const int quad_end = std::min(column_end, width - 1);
+    if (kMesh && row + 1 < camera_.height && quad_end > column_begin) {
+        const float* inv_zs = inv_z_base_.data();
+        float* depth_out = f.depth_out;
+        auto vertex = [&](std::int64_t i) {
+            return Vertex{xs[i], ys[i], zs[i], inv_zs[i], kColour ? f.colour + 3 * i : nullptr};
+        };
+        // Draws quad u's triangles one by one (draw_triangle clips to the band and the image).
+        auto draw_quad = [&](int u, bool draw1, bool draw2) {
+            const std::int64_t a = row_start + u;
+            const Vertex va = vertex(a), vd = vertex(a + width + 1);
+            if (draw1) {
+                draw_triangle<kColour>(va, vertex(a + 1), vd, base_width, 0, base_width,
+                                       band_begin, band_end, depth_out, f.colour_out);
+            }
+            if (draw2) {
+                draw_triangle<kColour>(va, vd, vertex(a + width), base_width, 0, base_width,
+                                       band_begin, band_end, depth_out, f.colour_out);
+            }
+        };
+        QuadInputs in{xs, ys, zs, inv_zs, z_camera_.data(), drawable, row_start + column_begin,
+                      quad_end - column_begin, width, base_width, band_begin, band_end,
+                      f.threshold_m};
+        QuadCandidates candidates;
+        if constexpr (kColour) {
+            // Colour is interpolated by draw_triangle only; the setup pass gives the depth tests.
+            quad_setup(in, candidates);
+            for (int k = 0; k < in.count; ++k) {
+                const std::int32_t flags = candidates.flags[k];
+                draw_quad(column_begin + k, (flags & 2) != 0, (flags & 4) != 0);
+            }
+        } else {
+            quad_candidates(in, candidates);
+            for (int k = 0; k < in.count; ++k) {
+                const std::int32_t flags = candidates.flags[k];
+                if (flags & 1) {
+                    draw_quad(column_begin + k, (flags & 2) != 0, (flags & 4) != 0);
+                    continue;
+                }
+                for (int q = 0; q < QuadCandidates::kWindow; ++q) {
+                    // (Branching on misses measured faster than a branch-free store to a slot.)
+                    const std::int32_t pixel = candidates.pixel[q][k];
+                    if (pixel < 0) continue;
+                    const float z = candidates.z[q][k];
+                    if (z < depth_out[pixel]) depth_out[pixel] = z;
+                }
+            }
+        }
+    }
+
     // Step 2a: points, to their nearest pixel, nearest wins. Without colour this is
     // branch-free: a point that draws nothing "stores" into a scratch cell of its own.
     float scratch[kBlockColumns];
@@ -729,88 +814,14 @@ void DepthCorrector::draw_points(const Frame& f, int row, int block, int band_be
                             y < band_end;
         const float z = zs[i];
         if constexpr (!kColour) {
-            float* target = inside ? depth_out + (y * base_width + x) : &scratch[u - column_begin];
+            float* target = inside ? point_depth + (y * base_width + x) : &scratch[u - column_begin];
             *target = z < *target ? z : *target;
         } else {
             if (!inside) continue;
             const std::int64_t pixel = y * base_width + x;
-            if (z < depth_out[pixel]) {
-                depth_out[pixel] = z;
-                for (int c = 0; c < 3; ++c) colour_out[3 * pixel + c] = f.colour[3 * i + c];
-            }
-        }
-    }
-}
-
-template <bool kColour>
-void DepthCorrector::draw_triangles(const Frame& f, int row, int block, int band_begin,
-                                    int band_end) {
-    const int width = camera_.width;
-    const int base_width = base_.width;
-    const int column_begin = block * kBlockColumns;
-    const int column_end = std::min(width, column_begin + kBlockColumns);
-    const std::int64_t row_start = static_cast<std::int64_t>(row) * width;
-    const std::int32_t* xs = x_fixed_.data();
-    const std::int32_t* ys = y_fixed_.data();
-    const float* zs = z_base_.data();
-    const std::uint8_t* drawable = drawable_.data();
-    float* depth_out = f.depth_out;
-    std::uint8_t* colour_out = f.colour_out;
-
-    // Step 2b: the quads whose top-left corner is in this block.
-    const float* z_camera = z_camera_.data();
-    const float* inv_zs = inv_z_base_.data();
-    const float th = f.threshold_m;
-    const int quad_end = std::min(column_end, width - 1);
-    auto vertex = [&](std::int64_t i) {
-        return Vertex{xs[i], ys[i], zs[i], inv_zs[i], kColour ? f.colour + 3 * i : nullptr};
-    };
-    // Draws quad u's triangles one by one (draw_triangle clips to the band and the image).
-    auto draw_quad = [&](int u, bool draw1, bool draw2) {
-        const std::int64_t a = row_start + u;
-        const Vertex va = vertex(a), vd = vertex(a + width + 1);
-        if (draw1) {
-            draw_triangle<kColour>(va, vertex(a + 1), vd, base_width, 0, base_width, band_begin,
-                                   band_end, depth_out, colour_out);
-        }
-        if (draw2) {
-            draw_triangle<kColour>(va, vd, vertex(a + width), base_width, 0, base_width,
-                                   band_begin, band_end, depth_out, colour_out);
-        }
-    };
-    if constexpr (kColour) {
-        for (int u = column_begin; u < quad_end; ++u) {
-            const std::int64_t a = row_start + u;
-            const std::int64_t b = a + 1;
-            const std::int64_t c = a + width;
-            const std::int64_t d = c + 1;
-            // a-d is an edge of both triangles.
-            if (!drawable[a] || !drawable[d]) continue;
-            const float za = z_camera[a], zb = z_camera[b], zc = z_camera[c], zd = z_camera[d];
-            if (!within(za, zd, th)) continue;
-            const bool paper_test = za > 0.0f && zb > 0.0f && zc > 0.0f && zd > 0.0f;
-            if (paper_test && !within(zb, zc, th)) continue;
-            draw_quad(u, drawable[b] && within(za, zb, th) && within(zb, zd, th),
-                      drawable[c] && within(zd, zc, th) && within(zc, za, th));
-        }
-    } else {
-        if (quad_end <= column_begin) return;
-        QuadInputs in{xs, ys, zs, inv_zs, z_camera, drawable, row_start + column_begin,
-                      quad_end - column_begin, width, base_width, band_begin, band_end, th};
-        QuadCandidates candidates;
-        quad_candidates(in, candidates);
-        for (int k = 0; k < in.count; ++k) {
-            const std::int32_t flags = candidates.flags[k];
-            if (flags & 1) {
-                draw_quad(column_begin + k, (flags & 2) != 0, (flags & 4) != 0);
-                continue;
-            }
-            for (int q = 0; q < QuadCandidates::kWindow; ++q) {
-                // (Branching on misses measured faster than a branch-free store to a slot.)
-                const std::int32_t pixel = candidates.pixel[q][k];
-                if (pixel < 0) continue;
-                const float z = candidates.z[q][k];
-                if (z < depth_out[pixel]) depth_out[pixel] = z;
+            if (z < point_depth[pixel]) {
+                point_depth[pixel] = z;
+                for (int c = 0; c < 3; ++c) point_colour[3 * pixel + c] = f.colour[3 * i + c];
             }
         }
     }

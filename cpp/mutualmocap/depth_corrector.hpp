@@ -76,13 +76,12 @@ public:
 private:
     struct Frame;
     std::int64_t transform_rows(const Frame& frame, int row_begin, int row_end);
+    void split_bands(int bands);
     template <bool kMesh, bool kColour>
     void draw_band(const Frame& frame, int band_begin, int band_end);
-    template <bool kColour>
-    void draw_points(const Frame& frame, int row, int block, int band_begin, int band_end,
-                     float* depth_out, std::uint8_t* colour_out);
-    template <bool kColour>
-    void draw_triangles(const Frame& frame, int row, int block, int band_begin, int band_end);
+    template <bool kMesh, bool kColour>
+    void draw_block(const Frame& frame, int row, int block, int band_begin, int band_end,
+                    float* point_depth, std::uint8_t* point_colour);
 
     Intrinsics camera_;
     Intrinsics base_;
@@ -102,9 +101,13 @@ private:
     int blocks_per_row_ = 0;
     std::vector<std::int32_t> block_row_min_;
     std::vector<std::int32_t> block_row_max_;
+    std::vector<std::int32_t> block_vertices_;  // drawable vertices per block
     // Mesh mode: the points' own z-buffer (base image), merged with the triangles' at the end.
     std::vector<float> point_depth_;
     std::vector<std::uint8_t> point_colour_;
+    // The output-row bands of the threads: band i is rows [band_begin_[i], band_begin_[i + 1]).
+    std::vector<int> band_begin_;
+    std::vector<std::int64_t> row_work_;
     // First bad input pixel found by each transform task (-1 = none).
     std::vector<std::int64_t> first_bad_pixel_;
 };
