@@ -230,6 +230,26 @@ MUTUALMOCAP_CLONES bool transform_row_units(const std::uint16_t* in, float units
                          row1, row2);
 }
 
+// The smallest and largest fixed-point y of a block's drawable vertices, and their number.
+// Unconditional loads and bit operations only, so that it vectorises.
+MUTUALMOCAP_CLONES void block_span(const std::int32_t* __restrict ys,
+                                   const std::uint8_t* __restrict drawable, int n,
+                                   std::int32_t& low_out, std::int32_t& high_out,
+                                   std::int32_t& count_out) {
+    std::int32_t low = INT_MAX, high = INT_MIN, count = 0;
+    for (int u = 0; u < n; ++u) {
+        const std::int32_t y = ys[u];
+        const std::int32_t on = drawable[u];
+        const std::int32_t mask = -on;  // all ones for a drawable vertex (bit ops: no branch)
+        low = std::min(low, (y & mask) | (INT_MAX & ~mask));
+        high = std::max(high, (y & mask) | (INT_MIN & ~mask));
+        count += on;
+    }
+    low_out = low;
+    high_out = high;
+    count_out = count;
+}
+
 // Step 2b for a block of quads, vectorised: most quads cover at most a 2x2 window of pixel
 // centres, so each quad's four window pixels are tested against both triangles without branches
 // (selects only). Edge functions are evaluated in float on coordinates relative to the window,
@@ -663,14 +683,8 @@ std::int64_t DepthCorrector::transform_rows(const Frame& f, int row_begin, int r
         for (int block = 0; block < blocks_per_row_; ++block) {
             const int begin = block * kBlockColumns;
             const int end = std::min(width, begin + kBlockColumns + 1);
-            std::int32_t low = INT_MAX;
-            std::int32_t high = INT_MIN;
-            std::int32_t count = 0;
-            for (int u = begin; u < end; ++u) {  // branch-free, so that it vectorises
-                low = std::min(low, drawable[u] ? ys[u] : INT_MAX);
-                high = std::max(high, drawable[u] ? ys[u] : INT_MIN);
-                count += drawable[u];
-            }
+            std::int32_t low, high, count;
+            block_span(ys + begin, drawable + begin, end - begin, low, high, count);
             const std::size_t slot = static_cast<std::size_t>(v) * blocks_per_row_ + block;
             block_vertices_[slot] = count;
             if (low > high) {
