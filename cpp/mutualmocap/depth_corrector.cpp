@@ -250,6 +250,22 @@ MUTUALMOCAP_CLONES void block_span(const std::int32_t* __restrict ys,
     count_out = count;
 }
 
+// Each point's nearest pixel in the band (row-major index into the base image), or -1.
+MUTUALMOCAP_CLONES void point_pixels(const std::int32_t* __restrict xs,
+                                     const std::int32_t* __restrict ys,
+                                     const std::uint8_t* __restrict drawable, int n,
+                                     int base_width, int band_begin, int band_end,
+                                     std::int32_t* __restrict pixel_out) {
+    for (int k = 0; k < n; ++k) {
+        const std::int32_t x = (xs[k] + kSubpixel / 2) >> kSubpixelBits;
+        const std::int32_t y = (ys[k] + kSubpixel / 2) >> kSubpixelBits;
+        const int inside = static_cast<int>(drawable[k] != 0) & static_cast<int>(x >= 0) &
+                           static_cast<int>(x < base_width) & static_cast<int>(y >= band_begin) &
+                           static_cast<int>(y < band_end);
+        pixel_out[k] = inside ? y * base_width + x : -1;
+    }
+}
+
 // Step 2b for a block of quads, vectorised: most quads cover at most a 2x2 window of pixel
 // centres, so each quad's four window pixels are tested against both triangles without branches
 // (selects only). Edge functions are evaluated in float on coordinates relative to the window,
@@ -816,27 +832,26 @@ void DepthCorrector::draw_block(const Frame& f, int row, int block, int band_beg
         }
     }
 
-    // Step 2a: points, to their nearest pixel, nearest wins. Without colour this is
-    // branch-free: a point that draws nothing "stores" into a scratch cell of its own.
+    // Step 2a: points, to their nearest pixel, nearest wins: the pixels first (vectorised), then
+    // the z-buffer updates. Without colour these are branch-free: a point that draws nothing
+    // "stores" into a scratch cell of its own.
+    const int n = column_end - column_begin;
+    const std::int64_t first = row_start + column_begin;
+    std::int32_t target[kBlockColumns];
+    point_pixels(xs + first, ys + first, drawable + first, n, base_width, band_begin, band_end,
+                 target);
     float scratch[kBlockColumns];
     if constexpr (!kColour) std::fill(scratch, scratch + kBlockColumns, kInfinity);
-    for (int u = column_begin; u < column_end; ++u) {
-        const std::int64_t i = row_start + u;
-        const std::int64_t x = floor_pixel(xs[i] + kSubpixel / 2);
-        const std::int64_t y = floor_pixel(ys[i] + kSubpixel / 2);
-        const bool inside = drawable[i] && x >= 0 && x < base_width && y >= band_begin &&
-                            y < band_end;
-        const float z = zs[i];
+    for (int k = 0; k < n; ++k) {
+        const float z = zs[first + k];
         if constexpr (!kColour) {
-            float* target = inside ? point_depth + (y * base_width + x) : &scratch[u - column_begin];
-            *target = z < *target ? z : *target;
+            float* cell = target[k] >= 0 ? point_depth + target[k] : &scratch[k];
+            *cell = z < *cell ? z : *cell;
         } else {
-            if (!inside) continue;
-            const std::int64_t pixel = y * base_width + x;
-            if (z < point_depth[pixel]) {
-                point_depth[pixel] = z;
-                for (int c = 0; c < 3; ++c) point_colour[3 * pixel + c] = f.colour[3 * i + c];
-            }
+            const std::int32_t pixel = target[k];
+            if (pixel < 0 || !(z < point_depth[pixel])) continue;
+            point_depth[pixel] = z;
+            for (int c = 0; c < 3; ++c) point_colour[3 * pixel + c] = f.colour[3 * (first + k) + c];
         }
     }
 }
