@@ -115,13 +115,19 @@ def validate_rigid(a_from_b, name: str = "transform", tolerance: float = RIGID_T
     ``tolerance``); last row 0 0 0 1 within ``tolerance``. The error names ``name``.
     """
     m = _as_matrix(a_from_b, (4, 4), name)
-    if not np.all(np.isfinite(m)):
+    # Plain floats: sixteen numbers are checked faster in Python than by a dozen NumPy calls,
+    # and this runs on every corrected frame.
+    rows = m.tolist()
+    (r00, r01, r02, _), (r10, r11, r12, _), (r20, r21, r22, _), last = rows
+    if not all(math.isfinite(v) for row in rows for v in row):
         raise ValueError(f"{name}: expected a finite rigid 4x4 matrix, got non-finite values {m.tolist()}")
-    if np.abs(m[3] - (0.0, 0.0, 0.0, 1.0)).sum() > tolerance:
-        raise ValueError(f"{name}: expected the last row to be 0 0 0 1, got {m[3].tolist()}")
-    r = m[:3, :3]
-    error = float(np.abs(r.T @ r - np.eye(3)).max())
-    det = float(np.linalg.det(r))
+    if abs(last[0]) + abs(last[1]) + abs(last[2]) + abs(last[3] - 1.0) > tolerance:
+        raise ValueError(f"{name}: expected the last row to be 0 0 0 1, got {last}")
+    columns = ((r00, r10, r20), (r01, r11, r21), (r02, r12, r22))
+    error = max(abs(sum(a * b for a, b in zip(columns[i], columns[j])) - (1.0 if i == j else 0.0))
+                for i in range(3) for j in range(i, 3))
+    det = (r00 * (r11 * r22 - r12 * r21) - r01 * (r10 * r22 - r12 * r20)
+           + r02 * (r10 * r21 - r11 * r20))
     if error > tolerance or det < 0:
         raise ValueError(
             f"{name}: expected a rotation (orthonormal within {tolerance}, determinant +1), "
@@ -132,7 +138,11 @@ def validate_rigid(a_from_b, name: str = "transform", tolerance: float = RIGID_T
 
 def invert_rigid(a_from_b) -> np.ndarray:
     """``b_from_a`` from ``a_from_b`` (uses Rᵀ, exact for a rigid matrix)."""
-    m = validate_rigid(a_from_b, "a_from_b")
+    return _inverse_of_rigid(validate_rigid(a_from_b, "a_from_b"))
+
+
+def _inverse_of_rigid(m: np.ndarray) -> np.ndarray:
+    """The inverse of an already validated rigid (4, 4) float64 matrix."""
     inv = np.eye(4)
     inv[:3, :3] = m[:3, :3].T
     inv[:3, 3] = -m[:3, :3].T @ m[:3, 3]
