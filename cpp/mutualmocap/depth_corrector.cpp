@@ -368,17 +368,24 @@ MUTUALMOCAP_CLONES void quad_setup_kernel(const std::int32_t* __restrict xs,
         const std::int32_t sy1 = max_y >> kSubpixelBits;
         const int any = (t1 | t2) & static_cast<int>(sx0 <= sx1) & static_cast<int>(sy0 <= sy1);
         const int small = static_cast<int>(sx1 - sx0 <= 1) & static_cast<int>(sy1 - sy0 <= 1);
-        const int use = any & small;
-        out->flags[k] = (any & (small ^ 1)) | (t1 << 1) | (t2 << 2) | (use << 3);
+        const int fits = any & small;
+        // Coordinates relative to the window's first pixel; meaningless (but finite and
+        // unused) when the window is not used.
+        const std::int32_t ox = sx0 * kSubpixel, oy = sy0 * kSubpixel;
+        const float fxa = static_cast<float>(fits ? xa - ox : 0), fya = static_cast<float>(fits ? ya - oy : 0);
+        const float fxb = static_cast<float>(fits ? xb - ox : 0), fyb = static_cast<float>(fits ? yb - oy : 0);
+        const float fxc = static_cast<float>(fits ? xc - ox : 0), fyc = static_cast<float>(fits ? yc - oy : 0);
+        const float fxd = static_cast<float>(fits ? xd - ox : 0), fyd = static_cast<float>(fits ? yd - oy : 0);
+        // A folded quad (both triangles drawn, facing opposite ways) can cover a pixel twice;
+        // it goes to draw_triangle, so that in the window at most one triangle covers a pixel.
+        const float area1 = (fxb - fxa) * (fyd - fya) - (fyb - fya) * (fxd - fxa);
+        const float area2 = (fxd - fxa) * (fyc - fya) - (fyd - fya) * (fxc - fxa);
+        const int folded = t1 & t2 & ((static_cast<int>(area1 > 0.0f) & static_cast<int>(area2 < 0.0f)) |
+                                      (static_cast<int>(area1 < 0.0f) & static_cast<int>(area2 > 0.0f)));
+        const int use = fits & (folded ^ 1);
+        out->flags[k] = ((any & (small ^ 1)) | (fits & folded)) | (t1 << 1) | (t2 << 2) | (use << 3);
         out->window_x[k] = sx0;
         out->window_y[k] = sy0;
-        // Coordinates relative to the window's first pixel; meaningless (but finite and
-        // unused) when !use.
-        const std::int32_t ox = sx0 * kSubpixel, oy = sy0 * kSubpixel;
-        const float fxa = static_cast<float>(use ? xa - ox : 0), fya = static_cast<float>(use ? ya - oy : 0);
-        const float fxb = static_cast<float>(use ? xb - ox : 0), fyb = static_cast<float>(use ? yb - oy : 0);
-        const float fxc = static_cast<float>(use ? xc - ox : 0), fyc = static_cast<float>(use ? yc - oy : 0);
-        const float fxd = static_cast<float>(use ? xd - ox : 0), fyd = static_cast<float>(use ? yd - oy : 0);
         // T1 = (a, b, d), T2 = (a, d, c); edge i is opposite vertex Pi: 12, 20, 01.
         const float v[2][3][2] = {{{fxa, fya}, {fxb, fyb}, {fxd, fyd}},
                                   {{fxa, fya}, {fxd, fyd}, {fxc, fyc}}};
@@ -402,8 +409,7 @@ MUTUALMOCAP_CLONES void quad_setup_kernel(const std::int32_t* __restrict xs,
 }
 
 // Window pixel (kDx, kDy) of every quad in the block: covered by T1 or T2 (top-left rule),
-// perspective-correct depth (exactly the vertex's own at a vertex, as draw_triangle), T1 before
-// T2 with strict-less replacement.
+// perspective-correct depth (exactly the vertex's own at a vertex, as draw_triangle).
 template <int kDx, int kDy>
 MUTUALMOCAP_ALWAYS_INLINE void quad_pixel(const float* __restrict zs, const float* __restrict izs,
                                           const QuadCandidates* __restrict out,
@@ -413,34 +419,40 @@ MUTUALMOCAP_ALWAYS_INLINE void quad_pixel(const float* __restrict zs, const floa
     const int first = static_cast<int>(in.first);
     for (int k = 0; k < QuadCandidates::kN; ++k) {  // a whole block, as quad_setup_kernel
         const int a = first + k, b = a + 1, c = a + w, d = c + 1;
-        float best_z = 0.0f;
-        int best_hit = 0;
         // Vertex indices of T1 = (a, b, d) and T2 = (a, d, c).
         const int index[2][3] = {{a, b, d}, {a, d, c}};
+        int inside[2];
+        float q_sum[2];
+        float snapped[2];  // the vertex's own depth where the pixel is a vertex, else -1
 #pragma GCC unroll 2
         for (int t = 0; t < 2; ++t) {
             float weight[3];
             int zero[3];
-            int inside = static_cast<int>(out->area[t][k] > 0.0f);
+            inside[t] = static_cast<int>(out->area[t][k] > 0.0f);
 #pragma GCC unroll 3
             for (int i = 0; i < 3; ++i) {
                 weight[i] = out->edge[t][i][k] + (kDx ? out->edge_dx[t][i][k] : 0.0f) +
                             (kDy ? out->edge_dy[t][i][k] : 0.0f);
                 zero[i] = static_cast<int>(weight[i] == 0.0f);
-                inside &= static_cast<int>(weight[i] > 0.0f) | (zero[i] & out->top_left[t][i][k]);
+                inside[t] &= static_cast<int>(weight[i] > 0.0f) | (zero[i] & out->top_left[t][i][k]);
             }
-            const float z0 = zs[index[t][0]], z1 = zs[index[t][1]], z2 = zs[index[t][2]];
-            const float q_sum = weight[0] * izs[index[t][0]] + weight[1] * izs[index[t][1]] +
-                                weight[2] * izs[index[t][2]];
-            float z = out->area[t][k] / (q_sum > 0.0f ? q_sum : 1.0f);
-            z = (zero[1] & zero[2]) ? z0 : z;
-            z = (zero[0] & zero[2]) ? z1 : z;
-            z = (zero[0] & zero[1]) ? z2 : z;
-            // T2 replaces T1 only where strictly nearer.
-            const int take = inside & ((best_hit ^ 1) | static_cast<int>(z < best_z));
-            best_z = take ? z : best_z;
-            best_hit |= inside;
+            q_sum[t] = weight[0] * izs[index[t][0]] + weight[1] * izs[index[t][1]] +
+                       weight[2] * izs[index[t][2]];
+            float z = -1.0f;
+            z = (zero[1] & zero[2]) ? zs[index[t][0]] : z;
+            z = (zero[0] & zero[2]) ? zs[index[t][1]] : z;
+            z = (zero[0] & zero[1]) ? zs[index[t][2]] : z;
+            snapped[t] = z;
         }
+        // The two triangles of an unfolded quad never cover the same pixel (they lie on either
+        // side of the diagonal, whose pixels the top-left rule gives to one), so one division.
+        const int t1 = inside[0];
+        const float area = t1 ? out->area[0][k] : out->area[1][k];
+        const float q = t1 ? q_sum[0] : q_sum[1];
+        const float vertex_z = t1 ? snapped[0] : snapped[1];
+        const float z = area / (q > 0.0f ? q : 1.0f);
+        const float best_z = vertex_z >= 0.0f ? vertex_z : z;
+        const int best_hit = inside[0] | inside[1];
         const std::int32_t px = out->window_x[k] + kDx;
         const std::int32_t py = out->window_y[k] + kDy;
         const int in_image = static_cast<int>(px >= 0) & static_cast<int>(px < in.base_width) &
