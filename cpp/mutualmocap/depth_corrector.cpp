@@ -827,20 +827,33 @@ void DepthCorrector::draw_block(const Frame& f, int row, int block, int band_beg
             }
         } else {
             quad_candidates(in, candidates);
+            // The hits, in visiting order, compacted without branches (whether a window pixel
+            // is hit is unpredictable); then the z-buffer updates for hits only.
+            std::int32_t hit_pixel[QuadCandidates::kWindow * kBlockColumns];
+            float hit_z[QuadCandidates::kWindow * kBlockColumns];
+            int hits = 0;
+            auto flush = [&] {
+                for (int h = 0; h < hits; ++h) {
+                    if (hit_z[h] < depth_out[hit_pixel[h]]) depth_out[hit_pixel[h]] = hit_z[h];
+                }
+                hits = 0;
+            };
             for (int k = 0; k < in.count; ++k) {
                 const std::int32_t flags = candidates.flags[k];
                 if (flags & 1) {
+                    // Rare: drawn now, so flush the hits before it to keep the visiting order.
+                    flush();
                     draw_quad(column_begin + k, (flags & 2) != 0, (flags & 4) != 0);
                     continue;
                 }
                 for (int q = 0; q < QuadCandidates::kWindow; ++q) {
-                    // (Branching on misses measured faster than a branch-free store to a slot.)
                     const std::int32_t pixel = candidates.pixel[q][k];
-                    if (pixel < 0) continue;
-                    const float z = candidates.z[q][k];
-                    if (z < depth_out[pixel]) depth_out[pixel] = z;
+                    hit_pixel[hits] = pixel;
+                    hit_z[hits] = candidates.z[q][k];
+                    hits += static_cast<int>(pixel >= 0);
                 }
             }
+            flush();
         }
     }
 
