@@ -15,15 +15,16 @@ ThreadPool::~ThreadPool() {
     for (auto& worker : workers_) worker.join();
 }
 
-void ThreadPool::run(int tasks, const std::function<void(int)>& task) {
+void ThreadPool::run_erased(int tasks, Erased function, void* context) {
     if (tasks <= 0) return;
     if (workers_.empty() || tasks == 1) {
-        for (int i = 0; i < tasks; ++i) task(i);
+        for (int i = 0; i < tasks; ++i) function(context, i);
         return;
     }
     {
         std::lock_guard<std::mutex> lock(mutex_);
-        task_ = &task;
+        function_ = function;
+        context_ = context;
         tasks_ = tasks;
         next_task_ = 0;
         unfinished_ = tasks;
@@ -33,17 +34,18 @@ void ThreadPool::run(int tasks, const std::function<void(int)>& task) {
     drain();
     std::unique_lock<std::mutex> lock(mutex_);
     done_.wait(lock, [this] { return unfinished_ == 0; });
-    task_ = nullptr;
+    function_ = nullptr;
 }
 
 // Takes tasks of the current run until none is left; called by workers and by run()'s caller.
 void ThreadPool::drain() {
     std::unique_lock<std::mutex> lock(mutex_);
-    while (task_ != nullptr && next_task_ < tasks_) {
+    while (function_ != nullptr && next_task_ < tasks_) {
         const int index = next_task_++;
-        const auto* task = task_;
+        const Erased function = function_;
+        void* const context = context_;
         lock.unlock();
-        (*task)(index);
+        function(context, index);
         lock.lock();
         if (--unfinished_ == 0) done_.notify_all();
     }

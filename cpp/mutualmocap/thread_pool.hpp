@@ -4,9 +4,9 @@
 #pragma once
 
 #include <condition_variable>
-#include <functional>
 #include <mutex>
 #include <thread>
+#include <type_traits>
 #include <vector>
 
 namespace mutualmocap {
@@ -21,10 +21,18 @@ public:
 
     int threads() const { return static_cast<int>(workers_.size()) + 1; }
 
-    // task must not throw. Not reentrant: one run() at a time per pool.
-    void run(int tasks, const std::function<void(int)>& task);
+    // task(i) must not throw. Not reentrant: one run() at a time per pool. Takes the callable
+    // by reference and type-erases it by hand, so that a run allocates nothing.
+    template <typename Task>
+    void run(int tasks, Task&& task) {
+        using Callable = std::remove_reference_t<Task>;
+        run_erased(tasks, [](void* context, int index) { (*static_cast<Callable*>(context))(index); },
+                   static_cast<void*>(&task));
+    }
 
 private:
+    using Erased = void (*)(void*, int);
+    void run_erased(int tasks, Erased function, void* context);
     void worker_loop();
     void drain();
 
@@ -32,7 +40,8 @@ private:
     std::mutex mutex_;
     std::condition_variable wake_;
     std::condition_variable done_;
-    const std::function<void(int)>* task_ = nullptr;
+    Erased function_ = nullptr;
+    void* context_ = nullptr;
     int tasks_ = 0;
     int next_task_ = 0;
     int unfinished_ = 0;
