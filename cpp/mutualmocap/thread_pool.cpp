@@ -1,6 +1,33 @@
 #include "mutualmocap/thread_pool.hpp"
 
+#include <chrono>
+
 namespace mutualmocap {
+
+namespace {
+
+// A frame's kernels come in quick succession and waking a thread from a condition variable
+// costs tens of microseconds, so a waiting thread first spins this long on the lock-free mirror.
+constexpr std::chrono::microseconds kSpin{50};
+
+inline void cpu_relax() {
+#if defined(__x86_64__) || defined(__i386__)
+    __builtin_ia32_pause();
+#else
+    std::this_thread::yield();
+#endif
+}
+
+template <typename Done>
+void spin_until(Done done) {
+    const auto until = std::chrono::steady_clock::now() + kSpin;
+    for (int i = 0; !done(); ++i) {
+        cpu_relax();
+        if ((i & 63) == 63 && std::chrono::steady_clock::now() > until) return;
+    }
+}
+
+}  // namespace
 
 ThreadPool::ThreadPool(int threads) {
     for (int i = 1; i < threads; ++i) workers_.emplace_back([this] { worker_loop(); });
@@ -28,10 +55,13 @@ void ThreadPool::run_erased(int tasks, Erased function, void* context) {
         tasks_ = tasks;
         next_task_ = 0;
         unfinished_ = tasks;
+        remaining_.store(tasks, std::memory_order_release);
         ++generation_;
+        published_.store(generation_, std::memory_order_release);
     }
     wake_.notify_all();
     drain();
+    spin_until([this] { return remaining_.load(std::memory_order_acquire) == 0; });
     std::unique_lock<std::mutex> lock(mutex_);
     done_.wait(lock, [this] { return unfinished_ == 0; });
     function_ = nullptr;
@@ -47,13 +77,15 @@ void ThreadPool::drain() {
         lock.unlock();
         function(context, index);
         lock.lock();
-        if (--unfinished_ == 0) done_.notify_all();
+        remaining_.store(--unfinished_, std::memory_order_release);
+        if (unfinished_ == 0) done_.notify_all();
     }
 }
 
 void ThreadPool::worker_loop() {
     unsigned long seen = 0;
     for (;;) {
+        spin_until([&] { return published_.load(std::memory_order_acquire) != seen; });
         {
             std::unique_lock<std::mutex> lock(mutex_);
             wake_.wait(lock, [&] { return stopping_ || generation_ != seen; });

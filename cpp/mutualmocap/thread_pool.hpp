@@ -3,6 +3,7 @@
 // Started once and reused, so a per-frame kernel pays a wake-up, not a thread start.
 #pragma once
 
+#include <atomic>
 #include <condition_variable>
 #include <mutex>
 #include <thread>
@@ -47,6 +48,9 @@ private:
     int unfinished_ = 0;
     unsigned long generation_ = 0;
     bool stopping_ = false;
+    // Lock-free mirrors of generation_ and unfinished_ for the short spins before sleeping.
+    std::atomic<unsigned long> published_{0};
+    std::atomic<int> remaining_{0};
 };
 
 }  // namespace mutualmocap
