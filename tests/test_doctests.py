@@ -1,0 +1,16 @@
+"""The examples in the public modules' docstrings run and give what they show."""
+
+import doctest
+import importlib
+
+import pytest
+
+MODULES = ["mutualmocap.geometry", "mutualmocap.camera", "mutualmocap.correction",
+           "mutualmocap.synth", "mutualmocap.synth.analytic"]
+
+
+@pytest.mark.parametrize("name", MODULES)
+def test_docstring_examples(name):
+    result = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS)
+    assert result.attempted > 0, f"{name} has no examples"
+    assert result.failed == 0, f"{result.failed} of {result.attempted} examples in {name} failed"
