@@ -146,8 +146,8 @@ def project_vertices(depth_m, K_in, camera_from_base, K_out, other_way=False):
 def _visit_order(u, v, is_quad, triangle, width):
     """Step 3's visiting order as one integer key per candidate (smaller = visited earlier).
 
-    Input rows top to bottom; in a row, blocks of 64 columns left to right; in a block, the
-    points left to right, then the quads left to right, T1 before T2.
+    Within one pass (the triangles' or the points'): input rows top to bottom; in a row, blocks
+    of 64 columns left to right; in a block, left to right, T1 before T2.
     """
     blocks_per_row = (width + BLOCK_COLUMNS - 1) // BLOCK_COLUMNS
     block = u // BLOCK_COLUMNS
@@ -294,7 +294,9 @@ def reference_correct(
 
     depth_m: (H, W) float depth in metres (0 = none), or uint16 in units of ``depth_scale_m``.
     camera_from_base: 4×4; points move as points_in_base = inv(camera_from_base) @ points_in_camera.
-    fill: "splat" (points only) or "mesh" (points and thresholded triangles).
+    fill: "splat" (points only) or "mesh" (thresholded triangles; points where no triangle
+        covers the pixel or where a point is nearer than the triangles by more than the
+        threshold).
     other_way: round every projected coordinate that float32 evaluation could put on the
         other side of a 1/256-pixel rounding boundary to that other side (see :func:`_snap`);
         a pixel where the kernel matches this variant but not the plain one is explained by
