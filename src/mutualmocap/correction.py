@@ -15,7 +15,7 @@ import numpy as np
 
 from . import _core
 from .camera import Intrinsics
-from .geometry import LEVEL_CAMERA_AXES, _inverse_of_rigid, rigid, rotation_y, validate_rigid
+from .geometry import LEVEL_CAMERA_AXES, rigid, rotation_y, validate_rigid
 
 __all__ = ["DepthCorrector", "CorrectedFrame", "base_pose", "BASE_POLICIES", "FILL_MODES"]
 
@@ -116,7 +116,12 @@ class DepthCorrector:
         if np.array_equal(world_from_camera, world_from_base):
             camera_from_base = np.eye(4)  # exactly: inv(M) @ M
         else:
-            camera_from_base = _inverse_of_rigid(world_from_camera) @ world_from_base
+            # inv(world_from_camera) @ world_from_base, with the translation as Rcᵀ (tb − tc):
+            # no cancellation when both are far from the world origin, and exactly zero for a
+            # Base at the camera (the level policy).
+            rotation_c = world_from_camera[:3, :3]
+            camera_from_base = rigid(rotation_c.T @ world_from_base[:3, :3],
+                                     rotation_c.T @ (world_from_base[:3, 3] - world_from_camera[:3, 3]))
         depth = self._check_depth(depth)
         shape_in = self.intrinsics.shape
         shape_out = self.out_intrinsics.shape

@@ -138,11 +138,7 @@ def validate_rigid(a_from_b, name: str = "transform", tolerance: float = RIGID_T
 
 def invert_rigid(a_from_b) -> np.ndarray:
     """``b_from_a`` from ``a_from_b`` (uses Rᵀ, exact for a rigid matrix)."""
-    return _inverse_of_rigid(validate_rigid(a_from_b, "a_from_b"))
-
-
-def _inverse_of_rigid(m: np.ndarray) -> np.ndarray:
-    """The inverse of an already validated rigid (4, 4) float64 matrix."""
+    m = validate_rigid(a_from_b, "a_from_b")
     inv = np.eye(4)
     inv[:3, :3] = m[:3, :3].T
     inv[:3, 3] = -m[:3, :3].T @ m[:3, 3]
