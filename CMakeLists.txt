@@ -32,6 +32,19 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(mutualmocap_core PRIVATE -Wall -Wextra -Wpedantic
     -ffp-contract=off $<$<CONFIG:Release>:-O3 -fno-math-errno -fno-trapping-math>)
 endif()
+# GCC's x86 tunings stopped emitting hardware gathers in 2023 (the Downfall microcode made them
+# slow on the CPUs it affects) and emulate them with scalar loads instead. The rotation kernel
+# gathers four values per pixel; on this project's machines (not affected) hardware gathers
+# make it 1.4x faster (docs/performance.md), so ask for them where GCC takes the option.
+include(CheckCXXCompilerFlag)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  check_cxx_compiler_flag("-mtune-ctrl=use_gather_2parts,use_gather_4parts,use_gather"
+    MUTUALMOCAP_HAS_GATHER_TUNING)
+  if(MUTUALMOCAP_HAS_GATHER_TUNING)
+    target_compile_options(mutualmocap_core PRIVATE
+      -mtune-ctrl=use_gather_2parts,use_gather_4parts,use_gather)
+  endif()
+endif()
 
 if(MUTUALMOCAP_BUILD_PYTHON)
   find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)

@@ -10,10 +10,13 @@ fix it by reading the specification, never by reading the kernel.
 ``K_in`` and ``K_out`` are any objects with ``fx, fy, cx, cy, width, height`` (for example
 ``mutualmocap.Intrinsics``, or :class:`Pinhole` below).
 
-The specification lets the kernel evaluate the projection in float32. Two switches give the
+The specification lets the kernel evaluate the projection in float32. Three switches give the
 answers that this latitude also allows, for tests that compare pixel by pixel: ``other_way``
 (a projected position within float32 error of a 1/256-pixel rounding boundary rounds to the
-other side) and ``ties_other_way`` (of two depths closer than float32 resolves, the second wins).
+other side), ``ties_other_way`` (of two depths closer than float32 resolves, the second wins)
+and ``rotation_nudge`` (for a pure rotation, each output pixel's input position moved by up to
+its float32 error in a given direction, across a square's edge or diagonal if it lies that
+close to one).
 """
 
 from __future__ import annotations
@@ -278,6 +281,69 @@ def _rasterise(corners, X, Y, z_base, colours, K_out, width_in, chunk=1 << 20):
     return out
 
 
+def is_pure_rotation(camera_from_base, K_in, K_out) -> bool:
+    """Whether the mesh is drawn by the rule for pure rotations ("Pure rotations" in
+    docs/correction.md): base_from_camera's translation, -Rᵀt, is exactly zero, and the frame
+    is not the identity onto the same intrinsics."""
+    m = np.asarray(camera_from_base, dtype=np.float64)
+    R, t = m[:3, :3], m[:3, 3]
+    if np.any(-(R.T @ t) != 0.0):
+        return False
+    same_k = (K_in.fx, K_in.fy, K_in.cx, K_in.cy) == (K_out.fx, K_out.fy, K_out.cx, K_out.cy)
+    return not (same_k and np.array_equal(R, np.eye(3)))
+
+
+def _rotation_triangles(depth, projectable, z_base, colours, threshold_m, K_in, K_out,
+                        camera_from_base, nudge):
+    """The mesh of a pure rotation, rasterised in the input image: output pixel p sees input
+    position s = K_in · R_cb · K_out⁻¹ · p (if that ray is in front of the camera); s lies in
+    one half of one grid square (squares half-open, the last row and column closed, the
+    diagonal to T1); depth and colour are interpolated there with weights λi / di.
+    ``nudge`` (du, dv) moves every s by that many times its float32 error bound."""
+    d = np.asarray(depth, dtype=np.float64)
+    height, width = d.shape
+    R_cb = np.asarray(camera_from_base, dtype=np.float64)[:3, :3]
+    G = _k_matrix(K_in) @ R_cb @ _k_inverse(K_out)
+    y, x = np.mgrid[0 : K_out.height, 0 : K_out.width].astype(np.float64)
+    terms = [G[r, 0] * x + G[r, 1] * y + G[r, 2] for r in range(3)]
+    wh = terms[2]
+    ahead = wh > 0
+    safe = np.where(ahead, wh, 1.0)
+    su, sv = terms[0] / safe, terms[1] / safe
+    if nudge != (0.0, 0.0):
+        size = [np.abs(G[r, 0] * x) + np.abs(G[r, 1] * y) + abs(G[r, 2]) for r in range(3)]
+        error_u = FLOAT32_ULPS * 2.0**-24 * (size[0] + np.abs(su) * size[2]) / np.abs(safe)
+        error_v = FLOAT32_ULPS * 2.0**-24 * (size[1] + np.abs(sv) * size[2]) / np.abs(safe)
+        su = su + nudge[0] * error_u
+        sv = sv + nudge[1] * error_v
+    in_grid = ahead & (su >= 0) & (su <= width - 1) & (sv >= 0) & (sv <= height - 1)
+    py, px = np.nonzero(in_grid)
+    su, sv = su[py, px], sv[py, px]
+    i = np.minimum(np.floor(su), width - 2).astype(np.int64)
+    j = np.minimum(np.floor(sv), height - 2).astype(np.int64)
+    fu, fv = su - i, sv - j
+    t1 = fu >= fv
+
+    corners = _drawn_triangles(depth, projectable, threshold_m)
+    drawn = np.zeros((2, height - 1, width - 1), bool)
+    for triangle, (qu, qv, _, _, _) in enumerate(corners):
+        drawn[triangle, qv, qu] = True
+    keep = np.where(t1, drawn[0, j, i], drawn[1, j, i])
+    px, py, i, j, fu, fv, t1 = (a[keep] for a in (px, py, i, j, fu, fv, t1))
+    # corners a, v, d with v = b (T1) or c (T2), and their barycentric weights
+    vu, vv = np.where(t1, i + 1, i), np.where(t1, j, j + 1)
+    weights = np.stack([1 - np.where(t1, fu, fv), np.abs(fu - fv), np.where(t1, fv, fu)])
+    us = np.stack([i, vu, i + 1])
+    vs = np.stack([j, vv, j + 1])
+    s = weights / d[vs, us]  # λi / di
+    q = s.sum(axis=0)  # 1 / d(s): 1/depth is affine in the image for a plane
+    h2 = R_cb.T[2] @ _k_inverse(K_in) @ np.stack([i + fu, j + fv, np.ones_like(fu)])
+    z = h2 / q
+    colour = (s[:, :, None] * colours[vs, us].astype(np.float64)).sum(axis=0) / q[:, None]
+    order = _visit_order(i, j, 1, np.where(t1, 0, 1), width)
+    return [(px, py, z, colour, order)]
+
+
 def reference_correct(
     depth_m,
     K_in,
@@ -289,6 +355,7 @@ def reference_correct(
     depth_scale_m: float = 0.001,
     other_way: bool = False,
     ties_other_way: bool = False,
+    rotation_nudge: tuple[float, float] = (0.0, 0.0),
 ):
     """Re-render ``depth_m`` from the Base camera, as ``docs/correction.md`` specifies.
 
@@ -304,6 +371,8 @@ def reference_correct(
     ties_other_way: where the two nearest candidates of a pixel are within float32 resolution
         of each other (FLOAT32_TIE), keep the second instead: float32 depths may order them
         either way, and their colours can differ.
+    rotation_nudge: for a pure rotation (:func:`is_pure_rotation`), move each pixel's input
+        position by this many times its float32 error (see :func:`_rotation_triangles`).
     Returns (depth float32 (H_out, W_out), rgb uint8 (H_out, W_out, 3) or None).
     """
     if fill not in ("splat", "mesh"):
@@ -319,8 +388,16 @@ def reference_correct(
     pixel, z, colour = _z_buffer([point_candidates], K_out, ties_other_way)
     if fill == "mesh":
         # Triangles first; points only fill the pixels that no triangle covers.
-        corners = _drawn_triangles(depth, projectable, threshold_m)
-        triangle_candidates = _rasterise(corners, X, Y, z_base, colours, K_out, depth.shape[1])
+        if is_pure_rotation(camera_from_base, K_in, K_out) and min(depth.shape) >= 2:
+            triangle_candidates = _rotation_triangles(
+                depth, projectable, z_base, colours, threshold_m, K_in, K_out, camera_from_base,
+                rotation_nudge,
+            )
+        else:
+            corners = _drawn_triangles(depth, projectable, threshold_m)
+            triangle_candidates = _rasterise(
+                corners, X, Y, z_base, colours, K_out, depth.shape[1]
+            )
         t_pixel, t_z, t_colour = _z_buffer(triangle_candidates, K_out, ties_other_way)
         # A point takes a pixel a triangle holds only if nearer by more than the threshold.
         held = np.full(K_out.width * K_out.height, np.inf)

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # works under any pytest import mode
-from reference_correction import Pinhole, reference_correct
+from reference_correction import Pinhole, is_pure_rotation, reference_correct
 
 try:
     import mutualmocap as mm
@@ -200,6 +200,13 @@ def disagreements(depth, references, rgb=None, label=""):
     return f"{label}: " + "; ".join(problems)
 
 
+def pure_rotation_pose(rng, max_angle_deg=40.0):
+    """camera_from_base of a Base at the camera (the default "level" Base): rotation only."""
+    pose = random_pose(rng, max_angle_deg=max_angle_deg)
+    pose[:3, 3] = 0.0
+    return pose
+
+
 # ----------------------------------------------------------------------------- the reference alone
 
 
@@ -313,6 +320,16 @@ def check(depth, K_in, camera_from_base, fill, K_out=None, rgb=None, label="", *
             depth, K_in, camera_from_base, fill, threshold_m, ties_other_way=True, **ref_kwargs
         ),
     ]
+    if fill == "mesh" and is_pure_rotation(camera_from_base, K_in, K_in if K_out is None else K_out):
+        # Pixels whose input position lies within float32 error of a square's edge or diagonal
+        # may take the triangle on either side.
+        for nudge in ROTATION_NUDGES:
+            references.append(
+                reference_correct(
+                    depth, K_in, camera_from_base, fill, threshold_m, rotation_nudge=nudge,
+                    **ref_kwargs,
+                )
+            )
     out, out_rgb = run_core(
         depth, K_in, camera_from_base, fill, K_out=K_out, rgb=rgb, **core_kwargs
     )
@@ -320,6 +337,7 @@ def check(depth, K_in, camera_from_base, fill, K_out=None, rgb=None, label="", *
 
 
 RANDOM_CASES = [(64, 48, seed) for seed in range(16)] + [(37, 23, seed) for seed in range(16, 32)]
+ROTATION_NUDGES = [(2.0, 0.0), (-2.0, 0.0), (0.0, 2.0), (0.0, -2.0), (2.0, -2.0), (-2.0, 2.0)]
 
 
 @pytest.mark.parametrize("fill", FILLS)
@@ -556,3 +574,52 @@ def test_bad_depth_names_the_first_bad_pixel(bad, threads):
     depth[20, 1] = bad
     with pytest.raises(ValueError, match=r"\b13\b\D+\b7\b"):
         run_core(depth, K, np.eye(4), "mesh", threads=threads)
+
+
+@needs_core
+def test_pure_rotations_match_reference():
+    """A Base at the camera takes the rotation path (rasterised in the input image): against
+    the reference's rule for pure rotations, with other intrinsics, colour and uint16 too."""
+    failures = []
+    for seed in range(24):
+        rng = np.random.default_rng(1000 + seed)
+        width, height = (64, 48) if seed % 2 else (37, 23)
+        K = pinhole(width, height, rng)
+        depth = random_depth(rng, width, height)
+        pose = pure_rotation_pose(rng, max_angle_deg=[5.0, 40.0, 120.0][seed % 3])
+        label = f"seed={seed} {width}x{height}"
+        kwargs = {}
+        if seed % 4 == 1:
+            kwargs["K_out"] = half_resolution(K)
+        if seed % 4 == 2:
+            kwargs["rgb"] = random_rgb(rng, width, height)
+        if seed % 4 == 3:
+            depth = np.round(depth * 1000).astype(np.uint16)
+        failures.append(check(depth, K, pose, "mesh", label=label, **kwargs))
+    # exact quarter turns put input positions exactly on the grid
+    K = Pinhole(40.0, 40.0, 23.5, 23.5, 48, 48)
+    depth = random_depth(np.random.default_rng(7), 48, 48)
+    for angle in (90.0, 180.0, -90.0):
+        failures.append(check(depth, K, rigid(rotation([0, 0, 1], np.radians(angle))), "mesh",
+                              label=f"roll {angle}"))
+    failures = [f for f in failures if f]
+    assert not failures, "\n".join(failures)
+
+
+@needs_core
+def test_pure_rotation_is_close_to_the_general_rule():
+    """The rotation path and the general path (snapped rasteriser) draw the same surfaces:
+    depth within 0.5 mm wherever both have one, and coverage differs only along edges."""
+    rng = np.random.default_rng(3)
+    K = pinhole(64, 48, rng)
+    depth = random_depth(rng, 64, 48)
+    pose = pure_rotation_pose(rng)
+    rotation, _ = run_core(depth, K, pose, "mesh")
+    nudged = pose.copy()
+    nudged[:3, 3] = 1e-12  # not a pure rotation: the general rule
+    general, _ = reference_correct(depth, K, nudged, "mesh", THRESHOLD_M)
+    both = (rotation > 0) & (general > 0)
+    assert both.sum() > 0.5 * both.size
+    # triangles agree closely; where one side has a point instead, up to half a pixel's slope
+    assert np.median(np.abs(rotation[both] - general[both])) < 1e-5
+    assert ((rotation > 0) != (general > 0)).mean() < 0.02

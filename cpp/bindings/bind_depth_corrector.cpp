@@ -90,6 +90,9 @@ void bind_depth_corrector(nb::module_& m) {
              "camera"_a, "base"_a, "fill"_a, "threshold_m"_a, "threads"_a,
              "camera and base are (fx, fy, cx, cy, width, height) tuples.")
         .def_prop_ro("threads", &DepthCorrector::threads)
+        .def_prop_ro("used_rotation_path", &DepthCorrector::used_rotation_path)
+        .def("set_rotation_path", &DepthCorrector::set_rotation_path, "enabled"_a,
+             "False: the general path for pure rotations too (tests, benchmarks).")
         .def("correct_f32",
              [](DepthCorrector& self, DepthF32 depth, std::optional<Colour> rgb, Pose pose,
                 DepthOut out, std::optional<ColourOut> rgb_out) {

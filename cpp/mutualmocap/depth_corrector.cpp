@@ -29,6 +29,11 @@ struct DepthCorrector::Frame {
     float threshold_m = 0.0f;
 };
 
+struct DepthCorrector::RotationMap {
+    float g[9];   // RotationInputs::g
+    float hz[3];  // RotationInputs::hz
+};
+
 namespace {
 
 // The hot loops are written to vectorise; GCC also clones them for AVX-512 and AVX2 and picks
@@ -194,11 +199,15 @@ MUTUALMOCAP_ALWAYS_INLINE bool transform_row(
         const float inv_den = 1.0f / den;
         const float x = (h0 + e0 * inv_d) * inv_den;
         const float y = (h1 + e1 * inv_d) * inv_den;
-        const int ok = has_depth & static_cast<int>(z >= near_m) &
-                       static_cast<int>(x >= guard_low) & static_cast<int>(x <= guard_x) &
-                       static_cast<int>(y >= guard_low) & static_cast<int>(y <= guard_y);
-        const float xc = ok ? x : 0.0f;
-        const float yc = ok ? y : 0.0f;
+        const int in_band = static_cast<int>(x >= guard_low) & static_cast<int>(x <= guard_x) &
+                            static_cast<int>(y >= guard_low) & static_cast<int>(y <= guard_y);
+        const int ok = has_depth & static_cast<int>(z >= near_m) & in_band;
+        // The position is kept for every vertex in the guard band, with depth or not: for a
+        // pure rotation it does not depend on the depth (e = 0), and the rotation path tests
+        // pixels against triangles whose vertices have none. The general path reads positions
+        // of projectable vertices only.
+        const float xc = in_band ? x : 0.0f;
+        const float yc = in_band ? y : 0.0f;
         // 256·x is exact in float32 and so is + 0.5 while |x| < 2^15 (the guard band keeps it
         // under 16384 + 4096), so this is round-half-up of the exact value.
         xs[u] = static_cast<std::int32_t>(std::floor(xc * kSubpixel + 0.5f));
@@ -329,6 +338,21 @@ MUTUALMOCAP_ALWAYS_INLINE float setup_edge(float xi, float yi, float xj, float y
     return (ex * (0.0f - yi) - ey * (0.0f - xi)) * sign;
 }
 
+// Step 2b's depth tests (docs/correction.md) for the quad with corners a, b, c, d (input depths,
+// projectable flags): t1 = T1 (a, b, d) is drawn, t2 = T2 (a, d, c) is drawn. Shared by both
+// mesh paths so that they drop exactly the same triangles.
+MUTUALMOCAP_ALWAYS_INLINE void triangle_tests(float za, float zb, float zc, float zd, int da, int db,
+                                              int dc, int dd, float th, int& t1, int& t2) {
+    const int paper = static_cast<int>(za > 0.0f) & static_cast<int>(zb > 0.0f) &
+                      static_cast<int>(zc > 0.0f) & static_cast<int>(zd > 0.0f);
+    const int quad_ok = da & dd & static_cast<int>(std::fabs(za - zd) <= th) &
+                        ((paper ^ 1) | static_cast<int>(std::fabs(zb - zc) <= th));
+    t1 = quad_ok & db & static_cast<int>(std::fabs(za - zb) <= th) &
+         static_cast<int>(std::fabs(zb - zd) <= th);
+    t2 = quad_ok & dc & static_cast<int>(std::fabs(zd - zc) <= th) &
+         static_cast<int>(std::fabs(zc - za) <= th);
+}
+
 // Restrict parameters (GCC honours restrict on parameters, not on locals): without them the
 // alias checks between every input and output exceed the vectoriser's limit.
 MUTUALMOCAP_CLONES void quad_setup_kernel(const std::int32_t* __restrict xs,
@@ -345,17 +369,9 @@ MUTUALMOCAP_CLONES void quad_setup_kernel(const std::int32_t* __restrict xs,
     for (int k = 0; k < QuadCandidates::kN; ++k) {
         const int a = first + k, b = a + 1, c = a + w, d = c + 1;
         const float za = zc[a], zb = zc[b], zcc = zc[c], zd = zc[d];
-        const int paper = static_cast<int>(za > 0.0f) & static_cast<int>(zb > 0.0f) &
-                          static_cast<int>(zcc > 0.0f) & static_cast<int>(zd > 0.0f);
-        const int quad_ok = static_cast<int>(drawable[a]) & static_cast<int>(drawable[d]) &
-                            static_cast<int>(std::fabs(za - zd) <= th) &
-                            ((paper ^ 1) | static_cast<int>(std::fabs(zb - zcc) <= th));
-        const int t1 = quad_ok & static_cast<int>(drawable[b]) &
-                       static_cast<int>(std::fabs(za - zb) <= th) &
-                       static_cast<int>(std::fabs(zb - zd) <= th);
-        const int t2 = quad_ok & static_cast<int>(drawable[c]) &
-                       static_cast<int>(std::fabs(zd - zcc) <= th) &
-                       static_cast<int>(std::fabs(zcc - za) <= th);
+        int t1, t2;
+        triangle_tests(za, zb, zcc, zd, drawable[a], drawable[b], drawable[c], drawable[d], th, t1,
+                       t2);
         const std::int32_t xa = xs[a], xb = xs[b], xc = xs[c], xd = xs[d];
         const std::int32_t ya = ys[a], yb = ys[b], yc = ys[c], yd = ys[d];
         const std::int32_t min_x = std::min(std::min(xa, xd), std::min(t1 ? xb : xa, t2 ? xc : xa));
@@ -487,6 +503,116 @@ void quad_candidates(const QuadInputs& in, QuadCandidates& out) {
 }
 
 
+// ---- The rotation path (docs/correction.md, "Pure rotations") ----
+//
+// With the Base at the camera (t = 0) a ray of the Base camera is a ray of the camera: output
+// pixel p sees what input position s = H⁻¹ p sees. So each output pixel is rasterised in the
+// input image, where the triangles are the fixed halves of the pixel grid's squares: s lies in
+// exactly one of them (half-open squares, the diagonal to T1), and the depth is the mesh's
+// ray-triangle intersection, 1/d interpolated linearly in the input image. No cracks, no double
+// cover and no z-buffer by construction; one pass over the output, vectorised.
+
+struct RotationInputs {
+    float g[9];  // H⁻¹ (scaled to max |g| = 1): input homogeneous coordinates of output pixels
+    float hz[3]; // row 2 of H: h2(u, v) = hz0 u + hz1 v + hz2, z in the Base of a unit-depth ray
+    int width;   // input image
+    int height;
+    int base_width;
+    float threshold_m;
+};
+
+struct RotationHit {
+    int a, v, d;           // the triangle's vertices (a, v, d): v is b for T1, c for T2
+    float wa, wv, wd, q;   // perspective weights λi / di and their sum q = 1 / d(s)
+};
+
+// The depth in the Base of the mesh triangle that output pixel x of the row sees, +inf if none.
+// Shared by the kernel and the colour pass, so that both see the same triangle and depth.
+MUTUALMOCAP_ALWAYS_INLINE float rotation_triangle(const RotationInputs& in,
+                                                  const float* __restrict izs,
+                                                  const std::int32_t* __restrict flags, float xf,
+                                                  float row_u, float row_v, float row_w,
+                                                  RotationHit& hit) {
+    const float wh = in.g[6] * xf + row_w;
+    const int ahead = static_cast<int>(wh > 0.0f);  // the ray is in front of the camera
+    // Bounded so that s stays finite (|numerators| < 2^17 with max |g| = 1): no NaN below.
+    const float inv_w = std::min(1.0f / (ahead ? wh : 1.0f), 1e30f);
+    const float su = (in.g[0] * xf + row_u) * inv_w;
+    const float sv = (in.g[3] * xf + row_v) * inv_w;
+    const float umax = static_cast<float>(in.width - 1), vmax = static_cast<float>(in.height - 1);
+    const int in_grid = ahead & static_cast<int>(su >= 0.0f) & static_cast<int>(su <= umax) &
+                        static_cast<int>(sv >= 0.0f) & static_cast<int>(sv <= vmax);
+    const float cu = std::min(std::max(su, 0.0f), umax);
+    const float cv = std::min(std::max(sv, 0.0f), vmax);
+    // The square (i, j) holding s: floor, and the last square for s on the grid's far edges.
+    const int i = std::min(static_cast<int>(cu), in.width - 2);
+    const int j = std::min(static_cast<int>(cv), in.height - 2);
+    const float fi = static_cast<float>(i), fj = static_cast<float>(j);
+    const float fu = cu - fi, fv = cv - fj;
+    // T1 = (a, b, d) above the diagonal (fu >= fv), T2 = (a, d, c) below.
+    const int t1 = static_cast<int>(fu >= fv);
+    const int t2 = t1 ^ 1;
+    const int w = in.width;
+    const int a = j * w + i;
+    const int d = a + w + 1;
+    const int v = a + w - t1 * (w - 1);  // arithmetic, not a select: the vectoriser needs that
+    // Barycentric weights of s in the input image.
+    const float la = 1.0f - (t1 ? fu : fv);
+    const float lv = t1 ? fu - fv : fv - fu;
+    const float ld = t1 ? fv : fu;
+    // 1 / d_i = h2_i / z'_i: from the stored 1 / z'_i, without a division.
+    const float h2a = in.hz[0] * fi + in.hz[1] * fj + in.hz[2];
+    const float h2v = h2a + (t1 ? in.hz[0] : in.hz[1]);
+    const float h2d = h2a + in.hz[0] + in.hz[1];
+    hit.a = a;
+    hit.v = v;
+    hit.d = d;
+    hit.wa = la * (izs[a] * h2a);
+    hit.wv = lv * (izs[v] * h2v);
+    hit.wd = ld * (izs[d] * h2d);
+    hit.q = hit.wa + hit.wv + hit.wd;
+    const float h2s = in.hz[0] * cu + in.hz[1] * cv + in.hz[2];
+    const float z = h2s / (hit.q > 0.0f ? hit.q : 1.0f);
+    const int drawn = in_grid & (flags[a] >> t2) & 1;
+    return drawn ? z : kInfinity;
+}
+
+// Step 2b's depth tests of `count` quads from vertex `first` (one input row): bit 0 = T1 drawn,
+// bit 1 = T2.
+MUTUALMOCAP_CLONES void quad_flags_kernel(const float* __restrict zc,
+                                          const std::uint8_t* __restrict drawable,
+                                          std::int32_t* __restrict flags, int first, int count,
+                                          int w, float th) {
+    for (int k = 0; k < count; ++k) {
+        const int a = first + k, b = a + 1, c = a + w, d = c + 1;
+        int t1, t2;
+        triangle_tests(zc[a], zc[b], zc[c], zc[d], drawable[a], drawable[b], drawable[c],
+                       drawable[d], th, t1, t2);
+        flags[k] = t1 | (t2 << 1);
+    }
+}
+
+// One output row y: the triangles' depth merged with the points' as step 2a says (0 = none).
+MUTUALMOCAP_CLONES void rotation_row_kernel(const std::int32_t* __restrict flags,
+                                            const float* __restrict izs,
+                                            const float* __restrict point_depth,
+                                            float* __restrict depth_out, int y,
+                                            const RotationInputs in) {
+    const float yf = static_cast<float>(y);
+    const float row_u = in.g[1] * yf + in.g[2];
+    const float row_v = in.g[4] * yf + in.g[5];
+    const float row_w = in.g[7] * yf + in.g[8];
+    const float th = in.threshold_m;
+    for (int x = 0; x < in.base_width; ++x) {
+        RotationHit hit;
+        const float triangle =
+            rotation_triangle(in, izs, flags, static_cast<float>(x), row_u, row_v, row_w, hit);
+        const float point = point_depth[x];
+        const float merged = point < triangle - th ? point : triangle;
+        depth_out[x] = merged == kInfinity ? 0.0f : merged;
+    }
+}
+
 }  // namespace
 
 DepthCorrector::DepthCorrector(const Intrinsics& camera, const Intrinsics& base, FillMode fill,
@@ -520,6 +646,7 @@ DepthCorrector::DepthCorrector(const Intrinsics& camera, const Intrinsics& base,
         const std::size_t base_pixels = static_cast<std::size_t>(base_.width) * base_.height;
         point_depth_.assign(base_pixels, 0.0f);
         point_colour_.assign(3 * base_pixels, 0);
+        quad_flags_.assign(pixels, 0);
     }
     blocks_per_row_ = (camera_.width + kBlockColumns - 1) / kBlockColumns;
     block_row_min_.resize(static_cast<std::size_t>(blocks_per_row_) * camera_.height);
@@ -565,6 +692,7 @@ void DepthCorrector::correct(const DepthImage& depth, const ColourImage& colour,
     }
     if (depth_out == nullptr) throw std::invalid_argument("out: expected an output buffer");
     validate_rigid(camera_from_base, "camera_from_base");
+    used_rotation_path_ = false;
 
     // Step 1's map, with H = K_out (R - I) K_in^-1 + K_out K_in^-1 so that an identity pose
     // gives H = I exactly (docs/correction.md).
@@ -630,7 +758,27 @@ void DepthCorrector::correct(const DepthImage& depth, const ColourImage& colour,
     }
 
     const int bands = threads;
-    split_bands(bands);
+    RotationMap rotation;
+    if (rotation_map(base_from_camera, frame, rotation)) {
+        pool_->run(transform_tasks, [&](int task) {
+            const int begin = static_cast<int>(static_cast<std::int64_t>(height) * task / transform_tasks);
+            const int end = static_cast<int>(static_cast<std::int64_t>(height) * (task + 1) / transform_tasks);
+            quad_flag_rows(frame, begin, end);
+        });
+        // A band's work: every pixel of its rows (the kernel), and the points landing there
+        // (about as costly each).
+        split_bands(bands, base_.width);
+        pool_->run(bands, [&](int band) {
+            if (frame.colour != nullptr) {
+                draw_band_rotation<true>(frame, rotation, band_begin_[band], band_begin_[band + 1]);
+            } else {
+                draw_band_rotation<false>(frame, rotation, band_begin_[band], band_begin_[band + 1]);
+            }
+        });
+        used_rotation_path_ = true;
+        return;
+    }
+    split_bands(bands, 0);
     pool_->run(bands, [&](int band) {
         const int begin = band_begin_[band];
         const int end = band_begin_[band + 1];
@@ -643,16 +791,140 @@ void DepthCorrector::correct(const DepthImage& depth, const ColourImage& colour,
     });
 }
 
-// Output-row bands of about equal work, one per thread: each block's drawable vertices count
-// at the middle of the base rows the block reaches (the corrected image is often emptier at the top or the
-// bottom, so equal numbers of rows would leave one thread idle). Any split gives the same output.
-void DepthCorrector::split_bands(int bands) {
+// Whether this frame takes the rotation path (docs/correction.md, "Pure rotations"), and its
+// inverse map. An identity rotation onto the same intrinsics stays on the general path, which
+// returns the input exactly.
+bool DepthCorrector::rotation_map(const Matrix4& base_from_camera, const Frame& frame,
+                                  RotationMap& map) const {
+    if (fill_ != FillMode::kMesh || !rotation_path_enabled_) return false;
+    if (camera_.width < 2 || camera_.height < 2) return false;
+    if (base_from_camera[3] != 0.0 || base_from_camera[7] != 0.0 || base_from_camera[11] != 0.0) {
+        return false;
+    }
+    bool identity = camera_.fx == base_.fx && camera_.fy == base_.fy && camera_.cx == base_.cx &&
+                    camera_.cy == base_.cy;
+    for (int r = 0; r < 3; ++r) {
+        for (int c = 0; c < 3; ++c) identity &= base_from_camera[4 * r + c] == (r == c ? 1.0 : 0.0);
+    }
+    if (identity) return false;
+    // H = K_out R K_in⁻¹ in float64, inverted by the adjugate, scaled to max |g| = 1 (a
+    // homogeneous map keeps its meaning under a positive scale).
+    const double kin_inv[9] = {1.0 / camera_.fx, 0.0, -camera_.cx / camera_.fx,
+                               0.0, 1.0 / camera_.fy, -camera_.cy / camera_.fy,
+                               0.0, 0.0, 1.0};
+    const double kout[9] = {base_.fx, 0.0, base_.cx, 0.0, base_.fy, base_.cy, 0.0, 0.0, 1.0};
+    double kr[9], h[9];
+    for (int r = 0; r < 3; ++r) {
+        for (int c = 0; c < 3; ++c) {
+            double sum = 0.0;
+            for (int k = 0; k < 3; ++k) sum += kout[3 * r + k] * base_from_camera[4 * k + c];
+            kr[3 * r + c] = sum;
+        }
+    }
+    for (int r = 0; r < 3; ++r) {
+        for (int c = 0; c < 3; ++c) {
+            double sum = 0.0;
+            for (int k = 0; k < 3; ++k) sum += kr[3 * r + k] * kin_inv[3 * k + c];
+            h[3 * r + c] = sum;
+        }
+    }
+    const double adj[9] = {h[4] * h[8] - h[5] * h[7], h[2] * h[7] - h[1] * h[8],
+                           h[1] * h[5] - h[2] * h[4], h[5] * h[6] - h[3] * h[8],
+                           h[0] * h[8] - h[2] * h[6], h[2] * h[3] - h[0] * h[5],
+                           h[3] * h[7] - h[4] * h[6], h[1] * h[6] - h[0] * h[7],
+                           h[0] * h[4] - h[1] * h[3]};
+    const double det = h[0] * adj[0] + h[1] * adj[3] + h[2] * adj[6];
+    double largest = 0.0;
+    for (const double x : adj) largest = std::max(largest, std::fabs(x / det));
+    if (!(det != 0.0) || !std::isfinite(largest) || !(largest > 0.0)) return false;
+    for (int k = 0; k < 9; ++k) map.g[k] = static_cast<float>(adj[k] / det / largest);
+    for (int k = 0; k < 3; ++k) map.hz[k] = frame.h[6 + k];
+    return true;
+}
+
+void DepthCorrector::quad_flag_rows(const Frame& f, int row_begin, int row_end) {
+    const int width = camera_.width;
+    for (int v = row_begin; v < std::min(row_end, camera_.height - 1); ++v) {
+        const int first = v * width;
+        quad_flags_kernel(z_camera_.data(), drawable_.data(), quad_flags_.data() + first, first,
+                          width - 1, width, f.threshold_m);
+    }
+}
+
+template <bool kColour>
+void DepthCorrector::draw_band_rotation(const Frame& f, const RotationMap& map, int band_begin,
+                                        int band_end) {
+    const int base_width = base_.width;
+    const std::int64_t first = static_cast<std::int64_t>(band_begin) * base_width;
+    const std::int64_t last = static_cast<std::int64_t>(band_end) * base_width;
+    float* point_depth = point_depth_.data();
+    std::uint8_t* point_colour = kColour ? point_colour_.data() : nullptr;
+    std::fill(point_depth + first, point_depth + last, kInfinity);
+    for (int row = 0; row < camera_.height; ++row) {
+        for (int block = 0; block < blocks_per_row_; ++block) {
+            const std::size_t slot = static_cast<std::size_t>(row) * blocks_per_row_ + block;
+            if (block_row_max_[slot] < band_begin || block_row_min_[slot] >= band_end) continue;
+            draw_points<kColour>(f, row, block, band_begin, band_end, point_depth, point_colour);
+        }
+    }
+    RotationInputs in;
+    std::copy(map.g, map.g + 9, in.g);
+    std::copy(map.hz, map.hz + 3, in.hz);
+    in.width = camera_.width;
+    in.height = camera_.height;
+    in.base_width = base_width;
+    in.threshold_m = f.threshold_m;
+    const float* izs = inv_z_base_.data();
+    const std::int32_t* flags = quad_flags_.data();
+    for (int y = band_begin; y < band_end; ++y) {
+        const std::int64_t row_start = static_cast<std::int64_t>(y) * base_width;
+        rotation_row_kernel(flags, izs, point_depth + row_start, f.depth_out + row_start, y, in);
+        if constexpr (kColour) {
+            // The colour of what won each pixel: the triangle's perspective-correct mix, the
+            // point's colour, or black.
+            const float yf = static_cast<float>(y);
+            const float row_u = in.g[1] * yf + in.g[2];
+            const float row_v = in.g[4] * yf + in.g[5];
+            const float row_w = in.g[7] * yf + in.g[8];
+            for (int x = 0; x < base_width; ++x) {
+                const std::int64_t pixel = row_start + x;
+                std::uint8_t* out = f.colour_out + 3 * pixel;
+                const float z = f.depth_out[pixel];
+                if (z == 0.0f) {
+                    out[0] = out[1] = out[2] = 0;
+                    continue;
+                }
+                RotationHit hit;
+                const float triangle = rotation_triangle(in, izs, flags, static_cast<float>(x),
+                                                         row_u, row_v, row_w, hit);
+                if (point_depth[pixel] < triangle - in.threshold_m) {  // the kernel's choice
+                    for (int c = 0; c < 3; ++c) out[c] = point_colour[3 * pixel + c];
+                    continue;
+                }
+                const std::uint8_t* ca = f.colour + 3 * static_cast<std::int64_t>(hit.a);
+                const std::uint8_t* cv = f.colour + 3 * static_cast<std::int64_t>(hit.v);
+                const std::uint8_t* cd = f.colour + 3 * static_cast<std::int64_t>(hit.d);
+                const float scale = 1.0f / hit.q;
+                for (int c = 0; c < 3; ++c) {
+                    const float mixed = (hit.wa * ca[c] + hit.wv * cv[c] + hit.wd * cd[c]) * scale;
+                    out[c] = static_cast<std::uint8_t>(std::min(255.0f, mixed + 0.5f));
+                }
+            }
+        }
+    }
+}
+
+// Output-row bands of about equal work, one per thread: each row costs work_per_row, and each
+// block's drawable vertices count at the middle of the base rows the block reaches (the
+// corrected image is often emptier at the top or the bottom, so equal numbers of rows would
+// leave one thread idle). Any split gives the same output.
+void DepthCorrector::split_bands(int bands, std::int64_t work_per_row) {
     const int base_height = base_.height;
     band_begin_.assign(static_cast<std::size_t>(bands) + 1, base_height);
     band_begin_[0] = 0;
     if (bands == 1) return;
-    row_work_.assign(static_cast<std::size_t>(base_height), 0);
-    std::int64_t total = 0;
+    row_work_.assign(static_cast<std::size_t>(base_height), work_per_row);
+    std::int64_t total = work_per_row * base_height;
     for (std::size_t slot = 0; slot < block_row_min_.size(); ++slot) {
         const std::int64_t low = block_row_min_[slot], high = block_row_max_[slot];
         if (low > high || high < 0 || low >= base_height) continue;
@@ -857,11 +1129,25 @@ void DepthCorrector::draw_block(const Frame& f, int row, int block, int band_beg
         }
     }
 
+    draw_points<kColour>(f, row, block, band_begin, band_end, point_depth, point_colour);
+}
+
+// Step 2a for one block of input row `row`: its points into point_depth / point_colour.
+template <bool kColour>
+void DepthCorrector::draw_points(const Frame& f, int row, int block, int band_begin,
+                                 int band_end, float* point_depth, std::uint8_t* point_colour) {
     // Step 2a: points, to their nearest pixel, nearest wins: the pixels first (vectorised), then
     // the z-buffer updates. Without colour these are branch-free: a point that draws nothing
     // "stores" into a scratch cell of its own.
-    const int n = column_end - column_begin;
-    const std::int64_t first = row_start + column_begin;
+    const int width = camera_.width;
+    const int base_width = base_.width;
+    const int column_begin = block * kBlockColumns;
+    const int n = std::min(width, column_begin + kBlockColumns) - column_begin;
+    const std::int64_t first = static_cast<std::int64_t>(row) * width + column_begin;
+    const std::int32_t* xs = x_fixed_.data();
+    const std::int32_t* ys = y_fixed_.data();
+    const float* zs = z_base_.data();
+    const std::uint8_t* drawable = drawable_.data();
     std::int32_t target[kBlockColumns];
     point_pixels(xs + first, ys + first, drawable + first, n, base_width, band_begin, band_end,
                  target);

@@ -73,10 +73,27 @@ public:
                  const Matrix4& camera_from_base, float* depth_out,
                  std::uint8_t* colour_out);
 
+    // Mesh frames whose Base sits at the camera (a pure rotation, the default `level` Base) take
+    // the rotation path: rasterised in the input image, exact for rays, faster
+    // (docs/correction.md, "Pure rotations"). Tests and benchmarks turn it off to compare.
+    void set_rotation_path(bool enabled) { rotation_path_enabled_ = enabled; }
+    // Whether the last successful correct() took the rotation path.
+    bool used_rotation_path() const { return used_rotation_path_; }
+
 private:
     struct Frame;
+    struct RotationMap;
+    bool rotation_map(const Matrix4& base_from_camera, const Frame& frame,
+                      RotationMap& map) const;
+    void quad_flag_rows(const Frame& frame, int row_begin, int row_end);
+    template <bool kColour>
+    void draw_band_rotation(const Frame& frame, const RotationMap& map, int band_begin,
+                            int band_end);
+    template <bool kColour>
+    void draw_points(const Frame& frame, int row, int block, int band_begin, int band_end,
+                     float* point_depth, std::uint8_t* point_colour);
     std::int64_t transform_rows(const Frame& frame, int row_begin, int row_end);
-    void split_bands(int bands);
+    void split_bands(int bands, std::int64_t work_per_row);
     template <bool kMesh, bool kColour>
     void draw_band(const Frame& frame, int band_begin, int band_end);
     template <bool kMesh, bool kColour>
@@ -102,6 +119,10 @@ private:
     std::vector<std::int32_t> block_row_min_;
     std::vector<std::int32_t> block_row_max_;
     std::vector<std::int32_t> block_vertices_;  // drawable vertices per block
+    // Rotation path: per quad (indexed by its top-left vertex) bit 0 = T1 drawn, bit 1 = T2.
+    std::vector<std::int32_t> quad_flags_;
+    bool rotation_path_enabled_ = true;
+    bool used_rotation_path_ = false;
     // Mesh mode: the points' own z-buffer (base image), merged with the triangles' at the end.
     std::vector<float> point_depth_;
     std::vector<std::uint8_t> point_colour_;
