@@ -27,6 +27,9 @@ struct DepthCorrector::Frame {
     float* depth_out = nullptr;
     std::uint8_t* colour_out = nullptr;
     float threshold_m = 0.0f;
+    int stores = 0;           // transform_row's store set (kStoreX, kStoreY, kStoreMesh)
+    bool spans = true;        // block spans computed (else every block counts as reaching every band)
+    bool quad_flags = false;  // the rotation path's quad depth tests computed with the vertices
 };
 
 struct DepthCorrector::RotationMap {
@@ -164,14 +167,22 @@ void draw_triangle(Vertex p0, Vertex p1, Vertex p2, int width, std::int64_t x_be
 
 struct RowMap {
     float h00, h10, h20, e0, e1, e2, guard_x, guard_y;
+    int base_width, base_height;
 };
 
-template <typename Depth>
+// What a frame's vertex map stores besides z', the projectable flags and each point's pixel:
+// the fixed-point x (the general mesh path's triangles), the fixed-point y (those triangles and
+// the block spans), and 1/z' with the input depth (the mesh paths' triangles and depth tests).
+constexpr int kStoreX = 1;
+constexpr int kStoreY = 2;
+constexpr int kStoreMesh = 4;
+
+template <typename Depth, int kStores>
 MUTUALMOCAP_ALWAYS_INLINE bool transform_row(
     const Depth* __restrict in, float units_to_m, float* __restrict z_camera,
     std::int32_t* __restrict xs, std::int32_t* __restrict ys, float* __restrict zs,
-    float* __restrict izs, std::uint8_t* __restrict drawable, int width, const RowMap map,
-    float row0, float row1, float row2) {
+    float* __restrict izs, std::uint8_t* __restrict drawable, std::int32_t* __restrict targets,
+    int width, const RowMap map, float row0, float row1, float row2) {
     const float guard_low = -static_cast<float>(DepthCorrector::kGuardBandPx);
     const float h00 = map.h00, h10 = map.h10, h20 = map.h20;
     const float e0 = map.e0, e1 = map.e1, e2 = map.e2;
@@ -199,44 +210,73 @@ MUTUALMOCAP_ALWAYS_INLINE bool transform_row(
         const float inv_den = 1.0f / den;
         const float x = (h0 + e0 * inv_d) * inv_den;
         const float y = (h1 + e1 * inv_d) * inv_den;
-        const int in_band = static_cast<int>(x >= guard_low) & static_cast<int>(x <= guard_x) &
-                            static_cast<int>(y >= guard_low) & static_cast<int>(y <= guard_y);
-        const int ok = has_depth & static_cast<int>(z >= near_m) & in_band;
-        // The position is kept for every vertex in the guard band, with depth or not: for a
-        // pure rotation it does not depend on the depth (e = 0), and the rotation path tests
-        // pixels against triangles whose vertices have none. The general path reads positions
-        // of projectable vertices only.
-        const float xc = in_band ? x : 0.0f;
-        const float yc = in_band ? y : 0.0f;
+        const int ok = has_depth & static_cast<int>(z >= near_m) &
+                       static_cast<int>(x >= guard_low) & static_cast<int>(x <= guard_x) &
+                       static_cast<int>(y >= guard_low) & static_cast<int>(y <= guard_y);
+        const float xc = ok ? x : 0.0f;
+        const float yc = ok ? y : 0.0f;
         // 256·x is exact in float32 and so is + 0.5 while |x| < 2^15 (the guard band keeps it
         // under 16384 + 4096), so this is round-half-up of the exact value.
-        xs[u] = static_cast<std::int32_t>(std::floor(xc * kSubpixel + 0.5f));
-        ys[u] = static_cast<std::int32_t>(std::floor(yc * kSubpixel + 0.5f));
+        const std::int32_t fixed_x = static_cast<std::int32_t>(std::floor(xc * kSubpixel + 0.5f));
+        const std::int32_t fixed_y = static_cast<std::int32_t>(std::floor(yc * kSubpixel + 0.5f));
+        // Step 2a: the point's nearest pixel, -1 if it draws none.
+        const std::int32_t px = (fixed_x + kSubpixel / 2) >> kSubpixelBits;
+        const std::int32_t py = (fixed_y + kSubpixel / 2) >> kSubpixelBits;
+        const int inside = ok & static_cast<int>(px >= 0) & static_cast<int>(px < map.base_width) &
+                           static_cast<int>(py >= 0) & static_cast<int>(py < map.base_height);
+        targets[u] = inside ? py * map.base_width + px : -1;
+        if constexpr ((kStores & kStoreX) != 0) xs[u] = fixed_x;
+        if constexpr ((kStores & kStoreY) != 0) ys[u] = fixed_y;
         zs[u] = z;
-        izs[u] = inv_d * inv_den;
         drawable[u] = static_cast<std::uint8_t>(ok);
+        if constexpr ((kStores & kStoreMesh) != 0) {
+            izs[u] = inv_d * inv_den;
+            z_camera[u] = has_depth ? d : 0.0f;
+        }
         any_bad |= bad;
-        z_camera[u] = has_depth ? d : 0.0f;
     }
     return any_bad != 0;
 }
 
-// The two instantiations of the vertex map: float metres and uint16 units.
-MUTUALMOCAP_CLONES bool transform_row_metres(const float* in, float* z_camera, std::int32_t* xs,
-                                             std::int32_t* ys, float* zs, float* izs,
-                                             std::uint8_t* drawable, int width, const RowMap map,
-                                             float row0, float row1, float row2) {
-    return transform_row(in, 1.0f, z_camera, xs, ys, zs, izs, drawable, width, map, row0, row1,
-                         row2);
+// The instantiations of the vertex map: float metres and uint16 units, each with the store
+// sets that frames use (splat, rotation path, each with or without block spans; general mesh).
+template <typename Depth>
+MUTUALMOCAP_ALWAYS_INLINE bool transform_row_stores(
+    int stores, const Depth* in, float units_to_m, float* z_camera, std::int32_t* xs,
+    std::int32_t* ys, float* zs, float* izs, std::uint8_t* drawable, std::int32_t* targets,
+    int width, const RowMap map, float row0, float row1, float row2) {
+#define MUTUALMOCAP_TRANSFORM_ROW(kStores)                                                    \
+    if (stores == (kStores)) {                                                                \
+        return transform_row<Depth, (kStores)>(in, units_to_m, z_camera, xs, ys, zs, izs,     \
+                                               drawable, targets, width, map, row0, row1,     \
+                                               row2);                                         \
+    }
+    MUTUALMOCAP_TRANSFORM_ROW(0)
+    MUTUALMOCAP_TRANSFORM_ROW(kStoreY)
+    MUTUALMOCAP_TRANSFORM_ROW(kStoreMesh)
+    MUTUALMOCAP_TRANSFORM_ROW(kStoreMesh | kStoreY)
+#undef MUTUALMOCAP_TRANSFORM_ROW
+    return transform_row<Depth, kStoreX | kStoreY | kStoreMesh>(
+        in, units_to_m, z_camera, xs, ys, zs, izs, drawable, targets, width, map, row0, row1,
+        row2);
 }
 
-MUTUALMOCAP_CLONES bool transform_row_units(const std::uint16_t* in, float units_to_m,
+MUTUALMOCAP_CLONES bool transform_row_metres(int stores, const float* in, float* z_camera,
+                                             std::int32_t* xs, std::int32_t* ys, float* zs,
+                                             float* izs, std::uint8_t* drawable,
+                                             std::int32_t* targets, int width, const RowMap map,
+                                             float row0, float row1, float row2) {
+    return transform_row_stores(stores, in, 1.0f, z_camera, xs, ys, zs, izs, drawable, targets,
+                                width, map, row0, row1, row2);
+}
+
+MUTUALMOCAP_CLONES bool transform_row_units(int stores, const std::uint16_t* in, float units_to_m,
                                             float* z_camera, std::int32_t* xs, std::int32_t* ys,
                                             float* zs, float* izs, std::uint8_t* drawable,
-                                            int width, const RowMap map, float row0, float row1,
-                                            float row2) {
-    return transform_row(in, units_to_m, z_camera, xs, ys, zs, izs, drawable, width, map, row0,
-                         row1, row2);
+                                            std::int32_t* targets, int width, const RowMap map,
+                                            float row0, float row1, float row2) {
+    return transform_row_stores(stores, in, units_to_m, z_camera, xs, ys, zs, izs, drawable,
+                                targets, width, map, row0, row1, row2);
 }
 
 // The smallest and largest fixed-point y of a block's drawable vertices, and their number.
@@ -257,22 +297,6 @@ MUTUALMOCAP_CLONES void block_span(const std::int32_t* __restrict ys,
     low_out = low;
     high_out = high;
     count_out = count;
-}
-
-// Each point's nearest pixel in the band (row-major index into the base image), or -1.
-MUTUALMOCAP_CLONES void point_pixels(const std::int32_t* __restrict xs,
-                                     const std::int32_t* __restrict ys,
-                                     const std::uint8_t* __restrict drawable, int n,
-                                     int base_width, int band_begin, int band_end,
-                                     std::int32_t* __restrict pixel_out) {
-    for (int k = 0; k < n; ++k) {
-        const std::int32_t x = (xs[k] + kSubpixel / 2) >> kSubpixelBits;
-        const std::int32_t y = (ys[k] + kSubpixel / 2) >> kSubpixelBits;
-        const int inside = static_cast<int>(drawable[k] != 0) & static_cast<int>(x >= 0) &
-                           static_cast<int>(x < base_width) & static_cast<int>(y >= band_begin) &
-                           static_cast<int>(y < band_end);
-        pixel_out[k] = inside ? y * base_width + x : -1;
-    }
 }
 
 // Step 2b for a block of quads, vectorised: most quads cover at most a 2x2 window of pixel
@@ -642,6 +666,7 @@ DepthCorrector::DepthCorrector(const Intrinsics& camera, const Intrinsics& base,
     inv_z_base_.assign(padded, 1.0f);
     z_camera_.assign(padded, 0.0f);
     drawable_.assign(padded, 0);
+    point_target_.assign(padded, -1);
     if (fill_ == FillMode::kMesh) {
         const std::size_t base_pixels = static_cast<std::size_t>(base_.width) * base_.height;
         point_depth_.assign(base_pixels, 0.0f);
@@ -739,6 +764,16 @@ void DepthCorrector::correct(const DepthImage& depth, const ColourImage& colour,
 
     const int threads = pool_->threads();
     const int height = camera_.height;
+    RotationMap rotation;
+    const bool rotation_path = rotation_map(base_from_camera, frame, rotation);
+    // Block spans skip blocks that reach no band or have nothing to draw; with one band and
+    // points only (splat, rotation path) that saves less than they cost.
+    frame.spans = threads > 1 || (fill_ == FillMode::kMesh && !rotation_path);
+    frame.stores = fill_ == FillMode::kSplat ? 0
+                   : rotation_path           ? kStoreMesh
+                                             : kStoreX | kStoreY | kStoreMesh;
+    if (frame.spans) frame.stores |= kStoreY;
+    frame.quad_flags = rotation_path;
     const int transform_tasks = std::min(height, threads == 1 ? 1 : 4 * threads);
     first_bad_pixel_.assign(static_cast<std::size_t>(transform_tasks), -1);
     pool_->run(transform_tasks, [&](int task) {
@@ -758,13 +793,11 @@ void DepthCorrector::correct(const DepthImage& depth, const ColourImage& colour,
     }
 
     const int bands = threads;
-    RotationMap rotation;
-    if (rotation_map(base_from_camera, frame, rotation)) {
-        pool_->run(transform_tasks, [&](int task) {
+    if (rotation_path) {
+        for (int task = 1; task < transform_tasks; ++task) {
             const int begin = static_cast<int>(static_cast<std::int64_t>(height) * task / transform_tasks);
-            const int end = static_cast<int>(static_cast<std::int64_t>(height) * (task + 1) / transform_tasks);
-            quad_flag_rows(frame, begin, end);
-        });
+            if (begin > 0) quad_flag_rows(frame, begin - 1, begin);
+        }
         // A band's work: every pixel of its rows (the kernel), and the points landing there
         // (about as costly each).
         split_bands(bands, base_.width);
@@ -863,7 +896,9 @@ void DepthCorrector::draw_band_rotation(const Frame& f, const RotationMap& map, 
     for (int row = 0; row < camera_.height; ++row) {
         for (int block = 0; block < blocks_per_row_; ++block) {
             const std::size_t slot = static_cast<std::size_t>(row) * blocks_per_row_ + block;
-            if (block_row_max_[slot] < band_begin || block_row_min_[slot] >= band_end) continue;
+            if (f.spans && (block_row_max_[slot] < band_begin || block_row_min_[slot] >= band_end)) {
+                continue;
+            }
             draw_points<kColour>(f, row, block, band_begin, band_end, point_depth, point_colour);
         }
     }
@@ -954,6 +989,8 @@ std::int64_t DepthCorrector::transform_rows(const Frame& f, int row_begin, int r
     map.e2 = f.e[2];
     map.guard_x = static_cast<float>(base_.width + kGuardBandPx);
     map.guard_y = static_cast<float>(base_.height + kGuardBandPx);
+    map.base_width = base_.width;
+    map.base_height = base_.height;
     for (int v = row_begin; v < row_end; ++v) {
         const float vf = static_cast<float>(v);
         const float row0 = f.h[1] * vf + f.h[2];
@@ -966,21 +1003,26 @@ std::int64_t DepthCorrector::transform_rows(const Frame& f, int row_begin, int r
         float* zs = z_base_.data() + row_start;
         float* izs = inv_z_base_.data() + row_start;
         std::uint8_t* drawable = drawable_.data() + row_start;
+        std::int32_t* targets = point_target_.data() + row_start;
         const bool any_bad =
             f.depth.metres != nullptr
-                ? transform_row_metres(f.depth.metres + row_start, z_camera, xs, ys, zs, izs,
-                                       drawable, width, map, row0, row1, row2)
-                : transform_row_units(f.depth.units + row_start, units_to_m, z_camera, xs, ys,
-                                      zs, izs, drawable, width, map, row0, row1, row2);
+                ? transform_row_metres(f.stores, f.depth.metres + row_start, z_camera, xs, ys,
+                                       zs, izs, drawable, targets, width, map, row0, row1, row2)
+                : transform_row_units(f.stores, f.depth.units + row_start, units_to_m, z_camera,
+                                      xs, ys, zs, izs, drawable, targets, width, map, row0, row1,
+                                      row2);
         if (any_bad && f.depth.metres != nullptr) {  // uint16 depth is never bad
             for (int u = 0; u < width; ++u) {
                 const float d = f.depth.metres[row_start + u];
                 if (!(d >= 0.0f) || !(d <= kFloatMax)) return row_start + u;
             }
         }
+        // The quads above this row, while both rows are in cache; those above a task's first
+        // row wait for the neighbouring task (correct() does them).
+        if (f.quad_flags && v > row_begin) quad_flag_rows(f, v - 1, v);
         // The base rows reached by each block's vertices, one column of the next block included
         // (the block's last quads use it), rounded outwards.
-        for (int block = 0; block < blocks_per_row_; ++block) {
+        for (int block = 0; f.spans && block < blocks_per_row_; ++block) {
             const int begin = block * kBlockColumns;
             const int end = std::min(width, begin + kBlockColumns + 1);
             std::int32_t low, high, count;
@@ -1029,7 +1071,7 @@ void DepthCorrector::draw_band(const Frame& f, int band_begin, int band_end) {
                 low = std::min(low, block_row_min_[slot + blocks_per_row_]);
                 high = std::max(high, block_row_max_[slot + blocks_per_row_]);
             }
-            if (high < band_begin || low >= band_end) continue;
+            if (f.spans && (high < band_begin || low >= band_end)) continue;
             draw_block<kMesh, kColour>(f, row, block, band_begin, band_end, point_depth,
                                        point_colour);
         }
@@ -1136,31 +1178,27 @@ void DepthCorrector::draw_block(const Frame& f, int row, int block, int band_beg
 template <bool kColour>
 void DepthCorrector::draw_points(const Frame& f, int row, int block, int band_begin,
                                  int band_end, float* point_depth, std::uint8_t* point_colour) {
-    // Step 2a: points, to their nearest pixel, nearest wins: the pixels first (vectorised), then
-    // the z-buffer updates. Without colour these are branch-free: a point that draws nothing
-    // "stores" into a scratch cell of its own.
+    // Step 2a: points, to their nearest pixel (found by the vertex map), nearest wins. Without
+    // colour branch-free: a point that draws nothing here "stores" into a scratch cell of its own.
     const int width = camera_.width;
     const int base_width = base_.width;
     const int column_begin = block * kBlockColumns;
     const int n = std::min(width, column_begin + kBlockColumns) - column_begin;
     const std::int64_t first = static_cast<std::int64_t>(row) * width + column_begin;
-    const std::int32_t* xs = x_fixed_.data();
-    const std::int32_t* ys = y_fixed_.data();
     const float* zs = z_base_.data();
-    const std::uint8_t* drawable = drawable_.data();
-    std::int32_t target[kBlockColumns];
-    point_pixels(xs + first, ys + first, drawable + first, n, base_width, band_begin, band_end,
-                 target);
+    const std::int32_t* target = point_target_.data() + first;
+    const std::int32_t band_low = band_begin * base_width, band_high = band_end * base_width;
     float scratch[kBlockColumns];
     if constexpr (!kColour) std::fill(scratch, scratch + kBlockColumns, kInfinity);
     for (int k = 0; k < n; ++k) {
         const float z = zs[first + k];
+        const std::int32_t pixel = target[k];
+        const bool in_band = pixel >= band_low && pixel < band_high;  // -1 (no pixel) is not
         if constexpr (!kColour) {
-            float* cell = target[k] >= 0 ? point_depth + target[k] : &scratch[k];
+            float* cell = in_band ? point_depth + pixel : &scratch[k];
             *cell = z < *cell ? z : *cell;
         } else {
-            const std::int32_t pixel = target[k];
-            if (pixel < 0 || !(z < point_depth[pixel])) continue;
+            if (!in_band || !(z < point_depth[pixel])) continue;
             point_depth[pixel] = z;
             for (int c = 0; c < 3; ++c) point_colour[3 * pixel + c] = f.colour[3 * (first + k) + c];
         }

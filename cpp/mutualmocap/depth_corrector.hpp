@@ -114,6 +114,7 @@ private:
     std::vector<float> inv_z_base_;
     std::vector<float> z_camera_;         // input depth, metres (0 = none)
     std::vector<std::uint8_t> drawable_;  // 1 = has depth and projects into the guard band
+    std::vector<std::int32_t> point_target_;  // the point's pixel in the base image, -1 = none
     // Per input row and block of kBlockColumns vertices: the base rows its vertices reach.
     int blocks_per_row_ = 0;
     std::vector<std::int32_t> block_row_min_;

@@ -7,8 +7,11 @@ namespace mutualmocap {
 namespace {
 
 // A frame's kernels come in quick succession and waking a thread from a condition variable
-// costs tens of microseconds, so a waiting thread first spins this long on the lock-free mirror.
-constexpr std::chrono::microseconds kSpin{50};
+// costs tens of microseconds (as much as a kernel at 320x240), so a waiting thread first spins
+// this long on the lock-free mirror. 200 µs covers the gap between a frame's runs and between
+// frames corrected back to back (a recording, a benchmark) with a Python caller in between;
+// OpenMP runtimes spin for comparable or longer times (libgomp about 0.3 ms, Intel's 200 ms).
+constexpr std::chrono::microseconds kSpin{200};
 
 inline void cpu_relax() {
 #if defined(__x86_64__) || defined(__i386__)
