@@ -307,6 +307,7 @@ def bench_resolution(width: int, height: int, *, mm: Any, cv2: Any, peers: Any,
     outputs: dict[str, np.ndarray] = {}  # one-thread results, for the sanity checks
     variants: dict[str, list[np.ndarray]] = {}  # ours: every thread count, out= and not
     triangle_count: int | None = None
+    mesh_paths: dict[str, str] = {}  # which mesh rule ours_mesh took, per thread count
     # ---- ours
     if mm is not None:
         for fill in ("splat", "mesh"):
@@ -333,7 +334,22 @@ def bench_resolution(width: int, height: int, *, mm: Any, cv2: Any, peers: Any,
                         return c.correct_f32(depth_m, None, m, o, None)
 
                     methods.append(Method((f"ours_{fill}_core_only", str(threads)), call_core))
+                if fill == "mesh" and hasattr(core, "set_rotation_path"):
+                    # The general rule on the same frame (what a Base away from the camera,
+                    # with parallax, costs): a corrector of its own with the rotation path off.
+                    general = mm.DepthCorrector(intrinsics, fill=fill,
+                                                fill_threshold_m=THRESHOLD_M, threads=threads)
+                    general._core.set_rotation_path(False)
+                    general_out = np.empty((height, width), np.float32)
+
+                    def call_general(c=general, o=general_out) -> Any:
+                        return c.correct(depth_m, world_from_camera, world_from_base, out=o)
+
+                    methods.append(Method(("ours_mesh_general_rule", str(threads)), call_general))
                 variants.setdefault(fill, []).append(call_alloc().depth_m.copy())
+                if fill == "mesh" and hasattr(core, "used_rotation_path"):
+                    mesh_paths[str(threads)] = (
+                        "rotation" if core.used_rotation_path else "general")
                 call_out()
                 variants[fill].append(out.copy())
         outputs["ours_splat"] = variants["splat"][0]
@@ -459,6 +475,8 @@ def bench_resolution(width: int, height: int, *, mm: Any, cv2: Any, peers: Any,
     for fill, images in variants.items():
         sanity[f"ours_{fill}_bit_identical_across_threads_and_out"] = bool(
             all(np.array_equal(images[0], image) for image in images))
+    if mesh_paths:
+        sanity["ours_mesh_rule_by_threads"] = mesh_paths
 
     return {
         "intrinsics": {"fx": fx, "fy": fy, "cx": cx, "cy": cy, "width": width,
@@ -551,6 +569,10 @@ def main(argv: list[str] | None = None) -> int:
             "cv2_warpFrame draws a point at pixel floor(u'), floor(v'), ours and numba at the "
             "nearest pixel, so its image is shifted by half a pixel: same work, other pixels.",
             "numba kernels are one-thread, float64, no fixed-point snapping or top-left rule.",
+            "The benchmark's Base is at the camera (a pure rotation), so ours_mesh takes the "
+            "rotation path (docs/correction.md, 'Pure rotations'); ours_mesh_general_rule times "
+            "the general rule (the snapped forward rasteriser of any Base pose) on the same "
+            "frame.",
         ],
         "skipped": skipped,
         "results": {},
