@@ -88,6 +88,12 @@ void ThreadPool::drain() {
 void ThreadPool::worker_loop() {
     unsigned long seen = 0;
     for (;;) {
+        // A worker that ran out of tasks first waits for the run to end (its caller may still
+        // be busy with the last task), so that its spin for the next run starts from there.
+        while (seen != 0 && remaining_.load(std::memory_order_acquire) != 0 &&
+               published_.load(std::memory_order_acquire) == seen) {
+            cpu_relax();
+        }
         spin_until([&] { return published_.load(std::memory_order_acquire) != seen; });
         {
             std::unique_lock<std::mutex> lock(mutex_);
