@@ -37,7 +37,11 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
+# numpy's OpenBLAS keeps worker threads that spin after the scene set-up's large products; on a
+# two-core machine they take a core from the two-thread timings. Nothing timed here needs them.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402  (after the thread setting, which numpy reads on import)
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))

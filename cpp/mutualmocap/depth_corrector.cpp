@@ -33,8 +33,9 @@ struct DepthCorrector::Frame {
 };
 
 struct DepthCorrector::RotationMap {
-    float g[9];   // RotationInputs::g
-    float hz[3];  // RotationInputs::hz
+    float g[9];          // RotationInputs::g
+    double g_double[9];  // the same in float64 (grid_columns)
+    float hz[3];         // RotationInputs::hz
 };
 
 namespace {
@@ -616,24 +617,60 @@ MUTUALMOCAP_CLONES void quad_flags_kernel(const float* __restrict zc,
     }
 }
 
-// One output row y: the triangles' depth merged with the points' as step 2a says (0 = none).
+// Columns [x_begin, x_end) of output row y: the triangles' depth merged with the points' as
+// step 2a says (0 = none).
 MUTUALMOCAP_CLONES void rotation_row_kernel(const std::int32_t* __restrict flags,
                                             const float* __restrict izs,
                                             const float* __restrict point_depth,
-                                            float* __restrict depth_out, int y,
-                                            const RotationInputs in) {
+                                            float* __restrict depth_out, int y, int x_begin,
+                                            int x_end, const RotationInputs in) {
     const float yf = static_cast<float>(y);
     const float row_u = in.g[1] * yf + in.g[2];
     const float row_v = in.g[4] * yf + in.g[5];
     const float row_w = in.g[7] * yf + in.g[8];
     const float th = in.threshold_m;
-    for (int x = 0; x < in.base_width; ++x) {
+    for (int x = x_begin; x < x_end; ++x) {
         RotationHit hit;
         const float triangle =
             rotation_triangle(in, izs, flags, static_cast<float>(x), row_u, row_v, row_w, hit);
         const float point = point_depth[x];
         const float merged = point < triangle - th ? point : triangle;
         depth_out[x] = merged == kInfinity ? 0.0f : merged;
+    }
+}
+
+// The output columns of row y whose input position can lie on the vertex grid (step 1 of the
+// rotation rule, solved for x in float64: each bound is a linear inequality in x), widened by
+// two pixels for the kernel's float32; no other column of the row has a triangle.
+void grid_columns(const double g[9], int width, int height, int base_width, int y, int& begin,
+                  int& end) {
+    double low = 0.0, high = base_width - 1.0;
+    const double gu = g[1] * y + g[2], gv = g[4] * y + g[5], gw = g[7] * y + g[8];
+    // a x + b >= 0
+    auto keep = [&](double a, double b) {
+        if (a > 0.0) low = std::max(low, -b / a);
+        else if (a < 0.0) high = std::min(high, -b / a);
+        else if (b < 0.0) high = -1.0;  // never
+    };
+    keep(g[6], gw);                                      // in front of the camera
+    keep(g[0], gu);                                      // u >= 0
+    keep((width - 1.0) * g[6] - g[0], (width - 1.0) * gw - gu);    // u <= W - 1
+    keep(g[3], gv);                                      // v >= 0
+    keep((height - 1.0) * g[6] - g[3], (height - 1.0) * gw - gv);  // v <= H - 1
+    if (!(low <= high)) {
+        begin = end = 0;
+        return;
+    }
+    begin = static_cast<int>(std::max(0.0, std::floor(low) - 2.0));
+    end = static_cast<int>(std::min(static_cast<double>(base_width), std::ceil(high) + 3.0));
+    if (begin > end) begin = end;
+}
+
+// Output pixels [begin, end) of a row that no triangle reaches: the points alone.
+MUTUALMOCAP_CLONES void points_only(const float* __restrict point_depth,
+                                    float* __restrict depth_out, int begin, int end) {
+    for (int x = begin; x < end; ++x) {
+        depth_out[x] = point_depth[x] == kInfinity ? 0.0f : point_depth[x];
     }
 }
 
@@ -870,7 +907,10 @@ bool DepthCorrector::rotation_map(const Matrix4& base_from_camera, const Frame& 
     double largest = 0.0;
     for (const double x : adj) largest = std::max(largest, std::fabs(x / det));
     if (!(det != 0.0) || !std::isfinite(largest) || !(largest > 0.0)) return false;
-    for (int k = 0; k < 9; ++k) map.g[k] = static_cast<float>(adj[k] / det / largest);
+    for (int k = 0; k < 9; ++k) {
+        map.g_double[k] = adj[k] / det / largest;
+        map.g[k] = static_cast<float>(map.g_double[k]);
+    }
     for (int k = 0; k < 3; ++k) map.hz[k] = frame.h[6 + k];
     return true;
 }
@@ -913,7 +953,13 @@ void DepthCorrector::draw_band_rotation(const Frame& f, const RotationMap& map, 
     const std::int32_t* flags = quad_flags_.data();
     for (int y = band_begin; y < band_end; ++y) {
         const std::int64_t row_start = static_cast<std::int64_t>(y) * base_width;
-        rotation_row_kernel(flags, izs, point_depth + row_start, f.depth_out + row_start, y, in);
+        int x_begin, x_end;
+        grid_columns(map.g_double, in.width, in.height, base_width, y, x_begin, x_end);
+        float* row_out = f.depth_out + row_start;
+        const float* row_points = point_depth + row_start;
+        points_only(row_points, row_out, 0, x_begin);
+        rotation_row_kernel(flags, izs, row_points, row_out, y, x_begin, x_end, in);
+        points_only(row_points, row_out, x_end, base_width);
         if constexpr (kColour) {
             // The colour of what won each pixel: the triangle's perspective-correct mix, the
             // point's colour, or black.
