@@ -10,6 +10,11 @@
 
 #include "mutualmocap/thread_pool.hpp"
 
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+#include <immintrin.h>
+#define MUTUALMOCAP_AVX512_SCATTER 1
+#endif
+
 namespace mutualmocap {
 
 FillMode parse_fill_mode(const std::string& name) {
@@ -298,6 +303,66 @@ MUTUALMOCAP_CLONES void block_span(const std::int32_t* __restrict ys,
     low_out = low;
     high_out = high;
     count_out = count;
+}
+
+// Points into a z-buffer, nearest wins: the scalar loop, branch-free (a point outside
+// [band_low, band_high), -1 included, "stores" into a scratch cell of its own).
+inline void scatter_points_scalar(const float* zs, const std::int32_t* targets, int begin, int end,
+                                  std::int32_t band_low, std::int32_t band_high,
+                                  float* point_depth) {
+    float scratch = kInfinity;
+    for (int k = begin; k < end; ++k) {
+        const float z = zs[k];
+        const std::int32_t pixel = targets[k];
+        const bool in_band = pixel >= band_low && pixel < band_high;
+        float* cell = in_band ? point_depth + pixel : &scratch;
+        *cell = z < *cell ? z : *cell;
+    }
+}
+
+#ifdef MUTUALMOCAP_AVX512_SCATTER
+// The same, 16 points at a time: gather the cells, keep the nearer, scatter back. Two points of
+// a group on one pixel would race in the scatter, so such groups (AVX-512 CD finds them) go to
+// the scalar loop; groups run in order, so the result is the scalar loop's, bit for bit.
+__attribute__((target("avx512f,avx512cd"))) void scatter_points_avx512(
+    const float* zs, const std::int32_t* targets, int n, std::int32_t band_low,
+    std::int32_t band_high, float* point_depth) {
+    const __m512i low = _mm512_set1_epi32(band_low);
+    const __m512i high = _mm512_set1_epi32(band_high);
+    const __m512 infinity = _mm512_set1_ps(kInfinity);
+    int k = 0;
+    for (; k + 16 <= n; k += 16) {
+        const __m512i pixel = _mm512_loadu_si512(targets + k);
+        const __mmask16 active = static_cast<__mmask16>(
+            _mm512_cmpge_epi32_mask(pixel, low) & _mm512_cmplt_epi32_mask(pixel, high));
+        if (active == 0) continue;
+        // Per lane, the earlier lanes with the same pixel; only active ones matter.
+        const __m512i earlier = _mm512_maskz_conflict_epi32(active, pixel);
+        if (_mm512_mask_test_epi32_mask(active, earlier, _mm512_set1_epi32(active)) != 0) {
+            scatter_points_scalar(zs, targets, k, k + 16, band_low, band_high, point_depth);
+            continue;
+        }
+        const __m512 z = _mm512_loadu_ps(zs + k);
+        const __m512 held = _mm512_mask_i32gather_ps(infinity, active, pixel, point_depth, 4);
+        const __mmask16 nearer = _mm512_mask_cmp_ps_mask(active, z, held, _CMP_LT_OQ);
+        _mm512_mask_i32scatter_ps(point_depth, nearer, pixel, z, 4);
+    }
+    scatter_points_scalar(zs, targets, k, n, band_low, band_high, point_depth);
+}
+
+const bool kHasAvx512Scatter =
+    __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512cd");
+#endif
+
+void scatter_points(const float* zs, const std::int32_t* targets, int n, std::int32_t band_low,
+                    std::int32_t band_high, float* point_depth) {
+#ifdef MUTUALMOCAP_AVX512_SCATTER
+    if (kHasAvx512Scatter) {
+        scatter_points_avx512(zs, targets, n, band_low, band_high, point_depth);
+        return;
+    }
+#endif
+    scatter_points_scalar(zs, targets, 0, n, band_low, band_high, point_depth);
 }
 
 // Step 2b for a block of quads, vectorised: most quads cover at most a 2x2 window of pixel
@@ -1224,8 +1289,7 @@ void DepthCorrector::draw_block(const Frame& f, int row, int block, int band_beg
 template <bool kColour>
 void DepthCorrector::draw_points(const Frame& f, int row, int block, int band_begin,
                                  int band_end, float* point_depth, std::uint8_t* point_colour) {
-    // Step 2a: points, to their nearest pixel (found by the vertex map), nearest wins. Without
-    // colour branch-free: a point that draws nothing here "stores" into a scratch cell of its own.
+    // Step 2a: points, to their nearest pixel (found by the vertex map), nearest wins.
     const int width = camera_.width;
     const int base_width = base_.width;
     const int column_begin = block * kBlockColumns;
@@ -1234,16 +1298,13 @@ void DepthCorrector::draw_points(const Frame& f, int row, int block, int band_be
     const float* zs = z_base_.data();
     const std::int32_t* target = point_target_.data() + first;
     const std::int32_t band_low = band_begin * base_width, band_high = band_end * base_width;
-    float scratch[kBlockColumns];
-    if constexpr (!kColour) std::fill(scratch, scratch + kBlockColumns, kInfinity);
-    for (int k = 0; k < n; ++k) {
-        const float z = zs[first + k];
-        const std::int32_t pixel = target[k];
-        const bool in_band = pixel >= band_low && pixel < band_high;  // -1 (no pixel) is not
-        if constexpr (!kColour) {
-            float* cell = in_band ? point_depth + pixel : &scratch[k];
-            *cell = z < *cell ? z : *cell;
-        } else {
+    if constexpr (!kColour) {
+        scatter_points(zs + first, target, n, band_low, band_high, point_depth);
+    } else {
+        for (int k = 0; k < n; ++k) {
+            const float z = zs[first + k];
+            const std::int32_t pixel = target[k];
+            const bool in_band = pixel >= band_low && pixel < band_high;  // -1 (no pixel) is not
             if (!in_band || !(z < point_depth[pixel])) continue;
             point_depth[pixel] = z;
             for (int c = 0; c < 3; ++c) point_colour[3 * pixel + c] = f.colour[3 * (first + k) + c];
