@@ -6,7 +6,8 @@ import importlib
 import pytest
 
 MODULES = ["mutualmocap.geometry", "mutualmocap.camera", "mutualmocap.correction",
-           "mutualmocap.synth", "mutualmocap.synth.analytic"]
+           "mutualmocap.skeleton", "mutualmocap.synth", "mutualmocap.synth.analytic",
+           "mutualmocap.synth.motion"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -34,6 +34,9 @@ __all__ = [
     "to_world",
     "camera_pose",
     "camera_angles",
+    "quaternion_from_rotation",
+    "rotation_from_quaternion",
+    "slerp",
 ]
 
 #: Largest |RᵀR − I| entry (and last-row deviation) for a matrix to count as rigid.
@@ -183,6 +186,83 @@ def camera_angles(world_from_camera) -> tuple[float, float, float]:
     """(pitch, yaw, roll) in radians of a camera pose, the inverse of :func:`camera_pose`."""
     m = validate_rigid(world_from_camera, "world_from_camera")
     return euler_from_rotation(m[:3, :3] @ LEVEL_CAMERA_AXES.T)
+
+
+def quaternion_from_rotation(rotation) -> np.ndarray:
+    """Unit quaternions (w, x, y, z), w >= 0, of rotation matrices (..., 3, 3) -> (..., 4).
+
+    Shepperd's method: the largest of 1 + trace and 1 + 2 R_ii - trace picks the stable
+    formula, so it is accurate for every rotation.
+
+    >>> np.round(quaternion_from_rotation(rotation_z(math.pi / 2)), 6)
+    array([0.707107, 0.      , 0.      , 0.707107])
+    """
+    r = np.asarray(rotation, dtype=np.float64)
+    if r.shape[-2:] != (3, 3):
+        raise ValueError(f"rotation: expected shape (..., 3, 3), got {r.shape}")
+    m00, m11, m22 = r[..., 0, 0], r[..., 1, 1], r[..., 2, 2]
+    trace = m00 + m11 + m22
+    candidates = np.stack([1 + trace, 1 + 2 * m00 - trace, 1 + 2 * m11 - trace,
+                           1 + 2 * m22 - trace], axis=-1)
+    pick = np.argmax(candidates, axis=-1)
+    s = np.sqrt(np.maximum(np.take_along_axis(candidates, pick[..., None], -1)[..., 0], 1e-300))
+    q = np.empty(r.shape[:-2] + (4,))
+    # each row: the quaternion scaled by 2 * (its largest component) = s, then divided by 2s
+    w = [s, (r[..., 2, 1] - r[..., 1, 2]) / s, (r[..., 0, 2] - r[..., 2, 0]) / s,
+         (r[..., 1, 0] - r[..., 0, 1]) / s]
+    x = [(r[..., 2, 1] - r[..., 1, 2]) / s, s, (r[..., 0, 1] + r[..., 1, 0]) / s,
+         (r[..., 0, 2] + r[..., 2, 0]) / s]
+    y = [(r[..., 0, 2] - r[..., 2, 0]) / s, (r[..., 0, 1] + r[..., 1, 0]) / s, s,
+         (r[..., 1, 2] + r[..., 2, 1]) / s]
+    z = [(r[..., 1, 0] - r[..., 0, 1]) / s, (r[..., 0, 2] + r[..., 2, 0]) / s,
+         (r[..., 1, 2] + r[..., 2, 1]) / s, s]
+    for k, component in enumerate((w, x, y, z)):
+        q[..., k] = np.choose(pick, component) / 2
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(q[..., :1] < 0, -q, q)
+
+
+def rotation_from_quaternion(quaternion) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of quaternions (w, x, y, z) (..., 4), normalised first.
+
+    >>> np.allclose(rotation_from_quaternion([math.cos(0.3), 0, math.sin(0.3), 0]), rotation_y(0.6))
+    True
+    """
+    q = np.asarray(quaternion, dtype=np.float64)
+    if q.shape[-1:] != (4,):
+        raise ValueError(f"quaternion: expected shape (..., 4), got {q.shape}")
+    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    if not np.all(np.isfinite(norm)) or np.any(norm == 0):
+        raise ValueError("quaternion: expected finite, non-zero quaternions")
+    w, x, y, z = np.moveaxis(q / norm, -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)
+
+
+def slerp(q0, q1, t) -> np.ndarray:
+    """Spherical interpolation of unit quaternions (..., 4) at fractions t (broadcast, 0 -> q0,
+    1 -> q1), along the shorter arc.
+
+    >>> np.round(slerp([1, 0, 0, 0], [0, 0, 0, 1], 0.5), 6)
+    array([0.707107, 0.      , 0.      , 0.707107])
+    """
+    a = np.asarray(q0, dtype=np.float64)
+    b = np.asarray(q1, dtype=np.float64)
+    t = np.asarray(t, dtype=np.float64)[..., None]
+    dot = np.sum(a * b, axis=-1, keepdims=True)
+    b = np.where(dot < 0, -b, b)
+    dot = np.abs(dot)
+    angle = np.arccos(np.clip(dot, -1.0, 1.0))
+    sin = np.sin(angle)
+    near = sin < 1e-9  # nearly equal: linear interpolation is exact enough
+    safe = np.where(near, 1.0, sin)
+    wa = np.where(near, 1 - t, np.sin((1 - t) * angle) / safe)
+    wb = np.where(near, t, np.sin(t * angle) / safe)
+    q = wa * a + wb * b
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
 def _as_matrix(value, shape: tuple[int, int], name: str) -> np.ndarray:
