@@ -7,7 +7,7 @@ import pytest
 
 MODULES = ["mutualmocap.geometry", "mutualmocap.camera", "mutualmocap.correction",
            "mutualmocap.skeleton", "mutualmocap.synth", "mutualmocap.synth.analytic",
-           "mutualmocap.synth.motion"]
+           "mutualmocap.synth.motion", "mutualmocap.synth.render", "mutualmocap.synth.room"]
 
 
 @pytest.mark.parametrize("name", MODULES)
