@@ -7,7 +7,8 @@ import pytest
 
 MODULES = ["mutualmocap.geometry", "mutualmocap.camera", "mutualmocap.correction",
            "mutualmocap.skeleton", "mutualmocap.synth", "mutualmocap.synth.analytic",
-           "mutualmocap.synth.motion", "mutualmocap.synth.render", "mutualmocap.synth.room"]
+           "mutualmocap.synth.motion", "mutualmocap.synth.mesh_renderer", "mutualmocap.synth.room",
+           "mutualmocap.synth.bvh"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -1,4 +1,5 @@
-"""Synthetic data: analytic scenes and a NumPy ray caster (body models, noise and motion to come).
+"""Synthetic data: analytic scenes and a NumPy ray caster; submodules for motion (motion, bvh),
+meshes (mesh_renderer, room) and, to come, bodies and sensor noise.
 
 Everything here is pure NumPy and does no I/O; it feeds tests, benchmarks and demos.
 

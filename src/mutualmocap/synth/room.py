@@ -1,4 +1,4 @@
-"""Triangle meshes of the static scene (room, table, clutter) for :mod:`.render`.
+"""Triangle meshes of the static scene (room, table, clutter) for :mod:`.mesh_renderer`.
 
 The boxes are those of :mod:`.analytic` scenes, so the mesh renderer and the analytic ray caster
 draw the same room (a cross-check of both, in the tests).

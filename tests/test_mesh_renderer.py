@@ -1,4 +1,4 @@
-"""The mesh renderer (mutualmocap.synth.render) against closed forms and the analytic ray caster."""
+"""The mesh renderer (mutualmocap.synth.mesh_renderer) against closed forms and the analytic ray caster."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 import mutualmocap as mm
 from mutualmocap.synth import analytic
-from mutualmocap.synth.render import STATIC_SCENE_ID, MeshRenderer
+from mutualmocap.synth.mesh_renderer import STATIC_SCENE_ID, MeshRenderer
 from mutualmocap.synth.room import box_mesh, scene_boxes_mesh
 
 K = mm.Intrinsics.from_fov(160, 120, 60.0)
