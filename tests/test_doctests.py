@@ -8,7 +8,7 @@ import pytest
 MODULES = ["mutualmocap.geometry", "mutualmocap.camera", "mutualmocap.correction",
            "mutualmocap.skeleton", "mutualmocap.synth", "mutualmocap.synth.analytic",
            "mutualmocap.synth.motion", "mutualmocap.synth.mesh_renderer", "mutualmocap.synth.room",
-           "mutualmocap.synth.bvh"]
+           "mutualmocap.synth.bvh", "mutualmocap.synth.procedural", "mutualmocap.synth.sensor_noise"]
 
 
 @pytest.mark.parametrize("name", MODULES)
