@@ -127,6 +127,7 @@ void MeshRenderer::draw(const MeshView& mesh, const Matrix4& camera_from_mesh,
     std::vector<int>& outside = outside_;
     points.resize(static_cast<std::size_t>(mesh.vertex_count));
     outside.resize(points.size());
+    screen_.resize(points.size());
     for (int i = 0; i < mesh.vertex_count; ++i) {
         const double x = mesh.vertices[3 * i], y = mesh.vertices[3 * i + 1],
                      z = mesh.vertices[3 * i + 2];
@@ -136,15 +137,16 @@ void MeshRenderer::draw(const MeshView& mesh, const Matrix4& camera_from_mesh,
         p.z = m[8] * x + m[9] * y + m[10] * z + m[11];
         p.label = mesh.vertex_labels != nullptr ? mesh.vertex_labels[i] : 0;
         outside[static_cast<std::size_t>(i)] = planes.outside(p.x, p.y, p.z);
+        if (outside[static_cast<std::size_t>(i)] == 0) screen_[static_cast<std::size_t>(i)] = project(p);
     }
     for (int t = 0; t < mesh.triangle_count; ++t) {
         const std::int32_t* tri = mesh.triangles + 3 * t;
         const int oa = outside[tri[0]], ob = outside[tri[1]], oc = outside[tri[2]];
         if ((oa & ob & oc) != 0) continue;  // all beyond one plane
-        const ClipVertex corners[3] = {points[tri[0]], points[tri[1]], points[tri[2]]};
         if ((oa | ob | oc) == 0) {
-            draw_triangle(corners[0], corners[1], corners[2], object_id);
+            draw_triangle(screen_[tri[0]], screen_[tri[1]], screen_[tri[2]], object_id);
         } else {
+            const ClipVertex corners[3] = {points[tri[0]], points[tri[1]], points[tri[2]]};
             clip_and_draw(corners, object_id);
         }
     }
@@ -178,38 +180,40 @@ void MeshRenderer::clip_and_draw(const ClipVertex (&triangle)[3], std::uint8_t o
         count = kept;
         std::copy(next, next + count, polygon);
     }
-    for (int i = 1; i + 1 < count; ++i) draw_triangle(polygon[0], polygon[i], polygon[i + 1], object_id);
+    for (int i = 1; i + 1 < count; ++i) {
+        draw_triangle(project(polygon[0]), project(polygon[i]), project(polygon[i + 1]), object_id);
+    }
+}
+
+MeshRenderer::ScreenVertex MeshRenderer::project(const ClipVertex& v) const {
+    const double u = camera_.fx * v.x / v.z + camera_.cx;
+    const double w = camera_.fy * v.y / v.z + camera_.cy;
+    return ScreenVertex{static_cast<std::int64_t>(std::floor(u * kSubpixel + 0.5)),
+                        static_cast<std::int64_t>(std::floor(w * kSubpixel + 0.5)), 1.0 / v.z,
+                        v.label};
 }
 
 // Rasterises one triangle in front of the camera and inside the guard band: pixel centres,
 // top-left rule on positions snapped to 1/256 pixel, perspective-correct depth.
-void MeshRenderer::draw_triangle(const ClipVertex& a, const ClipVertex& b, const ClipVertex& c,
-                                 std::uint8_t object_id) {
-    const ClipVertex* v[3] = {&a, &b, &c};
-    Fixed p[3];
-    for (int i = 0; i < 3; ++i) {
-        const double u = camera_.fx * v[i]->x / v[i]->z + camera_.cx;
-        const double w = camera_.fy * v[i]->y / v[i]->z + camera_.cy;
-        p[i] = Fixed{static_cast<std::int64_t>(std::floor(u * kSubpixel + 0.5)),
-                     static_cast<std::int64_t>(std::floor(w * kSubpixel + 0.5))};
-    }
-    std::int64_t area = (p[1].x - p[0].x) * (p[2].y - p[0].y) - (p[1].y - p[0].y) * (p[2].x - p[0].x);
+void MeshRenderer::draw_triangle(const ScreenVertex& a, const ScreenVertex& b,
+                                 const ScreenVertex& c, std::uint8_t object_id) {
+    const ScreenVertex* v[3] = {&a, &b, &c};
+    std::int64_t area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
     if (area == 0) return;
     if (area < 0) {  // both windings are drawn; the z-buffer keeps the visible side
-        std::swap(p[1], p[2]);
         std::swap(v[1], v[2]);
         area = -area;
     }
+    const Fixed p[3] = {{v[0]->x, v[0]->y}, {v[1]->x, v[1]->y}, {v[2]->x, v[2]->y}};
     const auto ceil_pixel = [](std::int64_t f) { return (f + (1 << kSubpixelBits) - 1) >> kSubpixelBits; };
     const std::int64_t x0 = std::max<std::int64_t>(0, ceil_pixel(std::min({p[0].x, p[1].x, p[2].x})));
     const std::int64_t x1 = std::min<std::int64_t>(camera_.width - 1, std::max({p[0].x, p[1].x, p[2].x}) >> kSubpixelBits);
     const std::int64_t y0 = std::max<std::int64_t>(0, ceil_pixel(std::min({p[0].y, p[1].y, p[2].y})));
     const std::int64_t y1 = std::min<std::int64_t>(camera_.height - 1, std::max({p[0].y, p[1].y, p[2].y}) >> kSubpixelBits);
-    if (x0 > x1 || y0 > y1) return;
+    if (x0 > x1 || y0 > y1) return;  // most small triangles of a body cover no pixel centre
     const std::int64_t bias0 = edge_bias(p[1], p[2]);
     const std::int64_t bias1 = edge_bias(p[2], p[0]);
     const std::int64_t bias2 = edge_bias(p[0], p[1]);
-    const double inv_z[3] = {1.0 / v[0]->z, 1.0 / v[1]->z, 1.0 / v[2]->z};
     const double area_d = static_cast<double>(area);
     for (std::int64_t y = y0; y <= y1; ++y) {
         const std::int64_t py = y << kSubpixelBits;
@@ -219,8 +223,8 @@ void MeshRenderer::draw_triangle(const ClipVertex& a, const ClipVertex& b, const
             const std::int64_t w1 = edge_function(p[2], p[0], px, py);
             const std::int64_t w2 = edge_function(p[0], p[1], px, py);
             if (w0 + bias0 < 0 || w1 + bias1 < 0 || w2 + bias2 < 0) continue;
-            const double q = static_cast<double>(w0) * inv_z[0] + static_cast<double>(w1) * inv_z[1] +
-                             static_cast<double>(w2) * inv_z[2];
+            const double q = static_cast<double>(w0) * v[0]->inv_z + static_cast<double>(w1) * v[1]->inv_z +
+                             static_cast<double>(w2) * v[2]->inv_z;
             const float z = static_cast<float>(area_d / q);
             const std::size_t pixel = static_cast<std::size_t>(y * camera_.width + x);
             if (!(z < depth_[pixel])) continue;

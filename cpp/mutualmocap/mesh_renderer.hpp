@@ -52,7 +52,14 @@ private:
         double x, y, z;  // camera frame, metres
         std::uint8_t label;
     };
-    void draw_triangle(const ClipVertex& a, const ClipVertex& b, const ClipVertex& c,
+    // A vertex projected into the image: position in 1/256 pixel, 1/z, label.
+    struct ScreenVertex {
+        std::int64_t x, y;
+        double inv_z;
+        std::uint8_t label;
+    };
+    ScreenVertex project(const ClipVertex& v) const;
+    void draw_triangle(const ScreenVertex& a, const ScreenVertex& b, const ScreenVertex& c,
                        std::uint8_t object_id);
     void clip_and_draw(const ClipVertex (&triangle)[3], std::uint8_t object_id);
 
@@ -62,6 +69,7 @@ private:
     std::vector<std::uint8_t> ids_;
     // Per draw call, kept between calls so that drawing allocates only for a bigger mesh.
     std::vector<ClipVertex> points_;
+    std::vector<ScreenVertex> screen_;  // valid where the vertex is inside every clipping plane
     std::vector<int> outside_;  // per vertex: the clipping planes it is outside of (bits)
 };
 
