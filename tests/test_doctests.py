@@ -8,7 +8,8 @@ import pytest
 MODULES = ["mutualmocap.geometry", "mutualmocap.camera", "mutualmocap.correction",
            "mutualmocap.skeleton", "mutualmocap.synth", "mutualmocap.synth.analytic",
            "mutualmocap.synth.motion", "mutualmocap.synth.mesh_renderer", "mutualmocap.synth.room",
-           "mutualmocap.synth.bvh", "mutualmocap.synth.procedural", "mutualmocap.synth.sensor_noise"]
+           "mutualmocap.synth.bvh", "mutualmocap.synth.procedural", "mutualmocap.synth.sensor_noise",
+           "mutualmocap.parts", "mutualmocap.synth.makehuman"]
 
 
 @pytest.mark.parametrize("name", MODULES)
