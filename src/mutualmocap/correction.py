@@ -113,15 +113,7 @@ class DepthCorrector:
         """
         world_from_camera = validate_rigid(world_from_camera, "world_from_camera")
         world_from_base = validate_rigid(world_from_base, "world_from_base")
-        if np.array_equal(world_from_camera, world_from_base):
-            camera_from_base = np.eye(4)  # exactly: inv(M) @ M
-        else:
-            # inv(world_from_camera) @ world_from_base, with the translation as Rcᵀ (tb − tc):
-            # no cancellation when both are far from the world origin, and exactly zero for a
-            # Base at the camera (the level policy).
-            rotation_c = world_from_camera[:3, :3]
-            camera_from_base = rigid(rotation_c.T @ world_from_base[:3, :3],
-                                     rotation_c.T @ (world_from_base[:3, 3] - world_from_camera[:3, 3]))
+        camera_from_base = _camera_from_base(world_from_camera, world_from_base)
         depth = self._check_depth(depth)
         shape_in = self.intrinsics.shape
         shape_out = self.out_intrinsics.shape
@@ -211,6 +203,27 @@ def _level_base(heading, position) -> np.ndarray:
     """A level Base looking along the horizontal ``heading`` from ``position``: Ry(θ') @ axes."""
     heading_rad = math.atan2(heading[0], heading[2])
     return rigid(rotation_y(heading_rad) @ LEVEL_CAMERA_AXES, position)
+
+
+def _camera_from_base(world_from_camera: np.ndarray, world_from_base: np.ndarray) -> np.ndarray:
+    """inv(world_from_camera) @ world_from_base, with the translation as Rcᵀ (tb − tc): no
+    cancellation when both are far from the world origin, exactly zero for a Base at the camera
+    (the level policy), and the identity exactly for equal poses. In plain floats: for 4×4
+    matrices on every frame that is faster than NumPy's products, and it leaves the vector
+    units alone just before the kernel runs."""
+    c = world_from_camera.tolist()
+    b = world_from_base.tolist()
+    if c == b:
+        return np.eye(4)
+    rows = []
+    for i in range(3):  # row i of Rcᵀ is column i of Rc
+        rc = (c[0][i], c[1][i], c[2][i])
+        rotation = [rc[0] * b[0][j] + rc[1] * b[1][j] + rc[2] * b[2][j] for j in range(3)]
+        translation = (rc[0] * (b[0][3] - c[0][3]) + rc[1] * (b[1][3] - c[1][3])
+                       + rc[2] * (b[2][3] - c[2][3]))
+        rows.append(rotation + [translation])
+    rows.append([0.0, 0.0, 0.0, 1.0])
+    return np.array(rows)
 
 
 def _number(value, name: str) -> float:
