@@ -876,7 +876,9 @@ void DepthCorrector::correct(const DepthImage& depth, const ColourImage& colour,
                                              : kStoreX | kStoreY | kStoreMesh;
     if (frame.spans) frame.stores |= kStoreY;
     frame.quad_flags = rotation_path;
-    const int transform_tasks = std::min(height, threads == 1 ? 1 : 4 * threads);
+    // One contiguous block of input rows per thread: every row costs the same, and the threads
+    // then mostly draw the bands their own rows land in, from their own caches.
+    const int transform_tasks = std::min(height, threads);
     first_bad_pixel_.assign(static_cast<std::size_t>(transform_tasks), -1);
     pool_->run(transform_tasks, [&](int task) {
         const int begin = static_cast<int>(static_cast<std::int64_t>(height) * task / transform_tasks);
