@@ -132,6 +132,9 @@ class Method:
         self.samples: list[int] = []
 
 
+SETTLE_S = 0.05  # idle time between methods (thread pools of other methods go to sleep)
+
+
 def run_methods(methods: list[Method], warmup: int, frames: int, rounds: int) -> None:
     """Warm every method up, then take ``frames`` samples each over ``rounds`` cycles."""
     for method in methods:
@@ -144,7 +147,12 @@ def run_methods(methods: list[Method], warmup: int, frames: int, rounds: int) ->
         for count in per_round:
             for method in methods:
                 method.before()
-                method.call()  # one untimed call after switching: caches, thread pools
+                # After switching: let the previous method's worker threads (OpenCV's pool,
+                # ours) finish spinning and sleep, so they do not take a core from this one,
+                # then a few untimed calls to warm caches and this method's own threads.
+                time.sleep(SETTLE_S)
+                for _ in range(3):
+                    method.call()
                 gc.disable()
                 for _ in range(count):
                     start = time.perf_counter_ns()
@@ -559,6 +567,7 @@ def main(argv: list[str] | None = None) -> int:
             "fill_threshold_m": THRESHOLD_M,
         },
         "protocol": {"warmup_calls": warmup, "timed_frames": frames, "rounds": rounds,
+                     "settle_s_between_methods": SETTLE_S, "untimed_calls_after_switch": 3,
                      "clock": "time.perf_counter_ns", "quick": bool(args.quick)},
         "machine": machine_info(cv2, mm),
         "two_thread_scaling_of_this_machine": parallel_efficiency(peers),
