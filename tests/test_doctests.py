@@ -9,7 +9,7 @@ MODULES = ["mutualmocap.geometry", "mutualmocap.camera", "mutualmocap.correction
            "mutualmocap.skeleton", "mutualmocap.synth", "mutualmocap.synth.analytic",
            "mutualmocap.synth.motion", "mutualmocap.synth.mesh_renderer", "mutualmocap.synth.room",
            "mutualmocap.synth.bvh", "mutualmocap.synth.procedural", "mutualmocap.synth.sensor_noise",
-           "mutualmocap.parts", "mutualmocap.synth.makehuman"]
+           "mutualmocap.parts", "mutualmocap.synth.makehuman", "mutualmocap.synth.capsule_body"]
 
 
 @pytest.mark.parametrize("name", MODULES)
