@@ -8,6 +8,7 @@
 #include <stdexcept>
 #include <type_traits>
 
+#include "mutualmocap/cpu_dispatch.hpp"
 #include "mutualmocap/thread_pool.hpp"
 
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
@@ -44,19 +45,6 @@ struct DepthCorrector::RotationMap {
 };
 
 namespace {
-
-// The hot loops are written to vectorise; GCC also clones them for AVX-512 and AVX2 and picks
-// the best the CPU has when the library loads (results are identical: no FMA contraction).
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
-#define MUTUALMOCAP_CLONES __attribute__((target_clones("arch=x86-64-v4", "avx2", "default")))
-#else
-#define MUTUALMOCAP_CLONES
-#endif
-#if defined(__GNUC__) || defined(__clang__)
-#define MUTUALMOCAP_ALWAYS_INLINE inline __attribute__((always_inline))
-#else
-#define MUTUALMOCAP_ALWAYS_INLINE inline
-#endif
 
 constexpr int kSubpixelBits = 8;
 constexpr std::int32_t kSubpixel = 1 << kSubpixelBits;
