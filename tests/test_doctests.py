@@ -9,7 +9,8 @@ MODULES = ["mutualmocap.geometry", "mutualmocap.camera", "mutualmocap.correction
            "mutualmocap.skeleton", "mutualmocap.synth", "mutualmocap.synth.analytic",
            "mutualmocap.synth.motion", "mutualmocap.synth.mesh_renderer", "mutualmocap.synth.room",
            "mutualmocap.synth.bvh", "mutualmocap.synth.procedural", "mutualmocap.synth.sensor_noise",
-           "mutualmocap.parts", "mutualmocap.synth.makehuman", "mutualmocap.synth.capsule_body"]
+           "mutualmocap.parts", "mutualmocap.synth.makehuman", "mutualmocap.synth.capsule_body",
+           "mutualmocap.synth.headset", "mutualmocap.synth.scenarios", "mutualmocap.io.recording"]
 
 
 @pytest.mark.parametrize("name", MODULES)

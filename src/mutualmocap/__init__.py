@@ -5,6 +5,7 @@ The public API; the compiled core ``mutualmocap._core`` is private.
 
 from .camera import SENSOR_PROFILES, Intrinsics, SensorProfile, sensor_profile
 from .correction import BASE_POLICIES, FILL_MODES, CorrectedFrame, DepthCorrector, base_pose
+from .io.recording import RecordingWriter, open_recording
 from .geometry import (
     LEVEL_CAMERA_AXES,
     RIGID_TOLERANCE,
@@ -31,6 +32,7 @@ __all__ = [
     "RIGID_TOLERANCE",
     "SENSOR_PROFILES",
     "CorrectedFrame",
+    "RecordingWriter",
     "DepthCorrector",
     "Intrinsics",
     "SensorProfile",
@@ -39,6 +41,7 @@ __all__ = [
     "camera_pose",
     "euler_from_rotation",
     "invert_rigid",
+    "open_recording",
     "rigid",
     "rotation_from_euler",
     "rotation_x",

@@ -73,6 +73,25 @@ def _parser() -> argparse.ArgumentParser:
     correct.add_argument("--threshold", type=float, default=0.10, help="mesh depth-difference threshold, metres (default: %(default)s)")
     correct.set_defaults(run=_correct)
 
+    synth = commands.add_parser(
+        "synth", help="render a synthetic scenario into recordings (one per camera)",
+        description="Builds a scenario of the synthetic world (docs/synthetic-world.md) and writes "
+        "one recording per depth camera into --out: the sensor model's depth, the pose the node "
+        "believes and the true one, every person's 15 ground-truth joints, and ideal part-label "
+        "and person-id images (docs/recording-format.md). Scenarios: paper-table1 (the paper's "
+        "experiment: a tripod camera turning about --axis by Table 1's sequence), face-to-face "
+        "(two headset users at a table), group (three or four).")
+    synth.add_argument("scenario", help="paper-table1 | face-to-face | group")
+    synth.add_argument("--out", type=Path, required=True, help="output folder for the recordings")
+    synth.add_argument("--body-assets", type=Path, help="MakeHuman assets folder (default: file-free capsule bodies)")
+    synth.add_argument("--sensor", default="xtion-pro-live", help="sensor profile with a noise model (default: %(default)s)")
+    synth.add_argument("--seconds", type=float, default=10.0, help="duration (default: %(default)s)")
+    synth.add_argument("--rate", type=float, help="frames per second (default: the sensor's)")
+    synth.add_argument("--seed", type=int, default=0, help="random seed (default: %(default)s)")
+    synth.add_argument("--axis", choices=("pitch", "yaw", "roll"), default="roll", help="paper-table1: rotation axis (default: %(default)s)")
+    synth.add_argument("--amplitude", type=float, default=10.0, help="paper-table1: rotation amplitude, degrees (default: %(default)s, as the paper)")
+    synth.set_defaults(run=_synth)
+
     sensors = commands.add_parser("sensors", help="list the built-in sensor profiles")
     sensors.add_argument("--json", action="store_true", help="print JSON")
     sensors.set_defaults(run=_sensors)
@@ -162,6 +181,51 @@ def _sensors(args) -> int:
             print(f"{r['name']:<18} {r['width']}x{r['height']:<4} {r['fov_deg'][0]:>5.1f}x{r['fov_deg'][1]:<5.1f} deg "
                   f"{r['fps']:>4.0f} Hz {r['range_m'][0]}-{r['range_m'][1]} m  {r['technology']:<16} {r['description']}")
     return 0
+
+
+def _synth(args) -> int:
+    from .synth.scenarios import build_scenario, write_scenario
+
+    if args.body_assets is not None and not args.body_assets.is_dir():
+        raise FileNotFoundError(f"--body-assets: expected a MakeHuman assets folder, {args.body_assets} is not a folder")
+    scenario = build_scenario(args.scenario, seconds=args.seconds, seed=args.seed, sensor=args.sensor,
+                              frame_rate_hz=args.rate, body_assets=args.body_assets, axis=args.axis,
+                              amplitude_deg=args.amplitude)
+    progress = _Progress(f"synth {args.scenario}")
+    start = time.perf_counter()
+    paths = write_scenario(scenario, args.out, seed=args.seed, progress=progress)
+    progress.finish()
+    elapsed = time.perf_counter() - start
+    frames = scenario.frame_count * len(scenario.nodes)
+    print(f"wrote {len(paths)} recordings, {frames} frames in {elapsed:.1f} s "
+          f"({frames / elapsed:.0f} frames/s): " + ", ".join(str(p) for p in paths))
+    return 0
+
+
+class _Progress:
+    """A one-line progress bar on stderr (only when it is a terminal, at most 10 updates/s)."""
+
+    def __init__(self, label: str):
+        self.label = label
+        self.start = time.perf_counter()
+        self.shown = 0.0
+        self.live = sys.stderr.isatty()
+
+    def __call__(self, done: int, total: int) -> None:
+        now = time.perf_counter()
+        if not self.live or (now - self.shown < 0.1 and done < total):
+            return
+        self.shown = now
+        width = 30
+        filled = int(width * done / max(total, 1))
+        rate = done / max(now - self.start, 1e-9)
+        left = (total - done) / rate if rate > 0 else 0.0
+        print(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] {done}/{total} "
+              f"{rate:.0f} frames/s, {left:.0f} s left ", end="", file=sys.stderr, flush=True)
+
+    def finish(self) -> None:
+        if self.live:
+            print(file=sys.stderr)
 
 
 def _demo(args) -> int:

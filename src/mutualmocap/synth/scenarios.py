@@ -1,0 +1,227 @@
+"""Scenarios of the synthetic world: who stands where, how they move, which cameras watch.
+
+- ``paper-table1``: the paper's main experiment (§5). A standing subject 2.5 m from a depth camera
+  on a tripod at 1.2 m that turns about its own centre around the pitch, yaw or roll axis by the
+  sequence of Table 1 — hold 1 s, +A in 1 s, hold 1 s, −2A in 2 s, hold 1 s, +A in 1 s, hold 3 s
+  (A = 10° in the paper; 10 s in all).
+- ``face-to-face``: two headset users at a table, 1.5–2.5 m apart (drawn from the seed), both
+  talking, each headset's camera watching the other.
+- ``group``: three or four users around the table, each camera watching the others.
+
+A scenario is built in memory (:func:`build_scenario`) and written by :func:`write_scenario`, one
+recording per camera (:mod:`mutualmocap.io.recording`): the sensor model's depth, the pose the
+node believes and the true one, every person's 15 ground-truth joints, and the ideal part-label
+and person-id images. A headset camera does not see its own wearer (the body is not drawn in its
+own headset's view: the camera sits inside the head's geometry).
+
+>>> scenario = build_scenario("face-to-face", seconds=0.5, seed=1, frame_rate_hz=30.0)
+>>> [node.node_id for node in scenario.nodes], len(scenario.performers), scenario.frame_count
+(['headset1', 'headset2'], 2, 16)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..camera import Intrinsics, sensor_profile
+from ..geometry import camera_pose, invert_rigid
+from .analytic import Box, Scene, room_scene
+from .capsule_body import CapsuleBody
+from .headset import believed_poses, camera_mount, world_from_hmd_from_motion
+from .mesh_renderer import STATIC_SCENE_ID, MeshRenderer
+from .motion import Motion
+from .procedural import conversation_motion
+from .room import scene_boxes_mesh
+from .sensor_noise import sensor_model
+
+__all__ = ["SCENARIOS", "Performer", "Node", "Scenario", "build_scenario", "write_scenario",
+           "table1_angles_rad"]
+
+SCENARIOS = ("paper-table1", "face-to-face", "group")
+MAX_SECONDS = 600.0
+
+
+@dataclass
+class Performer:
+    """A person: ``person_id`` (1, 2, …; the object id in the renders), a body (CapsuleBody or a
+    MakeHuman BodyModel) and the motion that drives it, already placed in the world."""
+
+    person_id: int
+    body: object
+    motion: Motion
+
+
+@dataclass
+class Node:
+    """A depth camera: on a tripod (``wearer`` None) or on the headset of person ``wearer``."""
+
+    node_id: str
+    sensor: str
+    intrinsics: Intrinsics
+    world_from_camera_true: np.ndarray      # (F, 4, 4)
+    world_from_camera_believed: np.ndarray  # (F, 4, 4)
+    wearer: int | None = None
+
+
+@dataclass
+class Scenario:
+    name: str
+    frame_rate_hz: float
+    timestamps_ns: np.ndarray  # (F,) int64, from 0
+    performers: list[Performer]
+    nodes: list[Node]
+    room: Scene
+    parameters: dict = field(default_factory=dict)
+
+    @property
+    def frame_count(self) -> int:
+        return int(self.timestamps_ns.shape[0])
+
+
+def table1_angles_rad(times_s: np.ndarray, amplitude_deg: float = 10.0) -> np.ndarray:
+    """The paper's Table 1 rotation at ``times_s`` (radians; counterclockwise positive), with the
+    moves at constant speed; 0 after the 10 s sequence."""
+    a = math.radians(amplitude_deg)
+    # (start time, end time, angle at start, angle at end)
+    pieces = [(0, 1, 0, 0), (1, 2, 0, a), (2, 3, a, a), (3, 5, a, -a), (5, 6, -a, -a),
+              (6, 7, -a, 0), (7, 10, 0, 0)]
+    t = np.asarray(times_s, dtype=np.float64)
+    angle = np.zeros_like(t)
+    for start, end, begin, finish in pieces:
+        inside = (t >= start) & (t < end)
+        angle[inside] = begin + (finish - begin) * (t[inside] - start) / (end - start)
+    return angle
+
+
+def build_scenario(name: str, *, seconds: float = 10.0, seed: int = 0, sensor: str = "xtion-pro-live",
+                   frame_rate_hz: float | None = None, body_assets: str | Path | None = None,
+                   axis: str = "roll", amplitude_deg: float = 10.0) -> Scenario:
+    """The scenario ``name`` (see :data:`SCENARIOS`) over ``seconds``, at the sensor's frame rate
+    unless ``frame_rate_hz`` is given. ``body_assets``: a MakeHuman assets folder for real bodies
+    (else capsule bodies, no files needed). ``axis``/``amplitude_deg``: paper-table1 only."""
+    if name not in SCENARIOS:
+        raise ValueError(f"scenario: expected one of {', '.join(SCENARIOS)}, got {name!r}")
+    seconds = float(seconds)
+    if not (math.isfinite(seconds) and 0 < seconds <= MAX_SECONDS):
+        raise ValueError(f"seconds: expected a duration in (0, {MAX_SECONDS:g}] seconds, got {seconds}")
+    profile = sensor_profile(sensor)
+    if sensor not in _sensors_with_models():
+        raise ValueError(f"sensor: expected a sensor with a noise model ({', '.join(_sensors_with_models())}), got {sensor!r}")
+    rate = profile.fps if frame_rate_hz is None else float(frame_rate_hz)
+    if not (math.isfinite(rate) and 0 < rate <= 1000):
+        raise ValueError(f"frame_rate_hz: expected (0, 1000] frames per second, got {frame_rate_hz}")
+    if axis not in ("pitch", "yaw", "roll"):
+        raise ValueError(f"axis: expected 'pitch', 'yaw' or 'roll', got {axis!r}")
+    rng = np.random.default_rng(seed)
+    count = int(math.floor(seconds * rate + 1e-9)) + 1
+    times_s = np.arange(count) / rate
+    timestamps = np.round(times_s * 1e9).astype(np.int64)
+    make_body = _body_factory(body_assets)
+
+    if name == "paper-table1":
+        distance = 2.5
+        motion = conversation_motion(max(seconds, 1.0), frame_rate_hz=rate, seed=seed,
+                                     facing_rad=math.pi, position_m=(0.0, 0.0, distance),
+                                     behaviours=("weight_shift", "gesturing", "nodding"))
+        performers = [Performer(1, make_body(motion), motion.frames(0, count))]
+        angles = table1_angles_rad(times_s, amplitude_deg)
+        position = np.array([0.0, 1.2, 0.0])
+        poses = np.stack([camera_pose(position, **{f"{axis}_rad": float(a)}) for a in angles])
+        nodes = [Node("tripod", sensor, profile.intrinsics, poses, poses.copy())]
+        room = room_scene(distance, seed=seed)
+        room = Scene().add(*room.boxes)  # the analytic person is replaced by the body
+        parameters = {"axis": axis, "amplitude_deg": amplitude_deg, "distance_m": distance}
+    else:
+        users = 2 if name == "face-to-face" else int(rng.integers(3, 5))
+        distance = float(rng.uniform(1.5, 2.5))
+        # users on a circle around the table's centre, facing it
+        radius = distance / 2 if users == 2 else distance / (2 * math.sin(math.pi / users))
+        performers, nodes = [], []
+        mount = camera_mount()
+        for k in range(users):
+            heading = 2 * math.pi * k / users  # around the circle, from -Z
+            position = (radius * math.sin(heading), 0.0, -radius * math.cos(heading))
+            facing = heading  # facing +Z when heading is 0: towards the centre
+            motion = conversation_motion(max(seconds, 1.0), frame_rate_hz=rate, seed=seed * 101 + k,
+                                         facing_rad=facing, position_m=position).frames(0, count)
+            person = k + 1
+            performers.append(Performer(person, make_body(motion), motion))
+            world_from_hmd = world_from_hmd_from_motion(motion)
+            true = world_from_hmd @ mount
+            believed = believed_poses(true, timestamps, seed=seed * 7919 + k)
+            nodes.append(Node(f"headset{person}", sensor, profile.intrinsics, true, believed, wearer=person))
+        room = Scene().add(
+            Box([-4.0, 0.0, -4.0], [4.0, 2.8, 4.0], (205, 200, 190), inside=True),
+            Box([-0.4, 0.0, -0.35], [0.4, 0.74, 0.35], (140, 100, 60)),  # the table between them
+        )
+        parameters = {"users": users, "distance_m": distance}
+    return Scenario(name, rate, timestamps, performers, nodes, room, parameters)
+
+
+def write_scenario(scenario: Scenario, out_dir: str | Path, *, seed: int = 0,
+                   progress: Callable[[int, int], None] | None = None) -> list[Path]:
+    """Renders every camera of ``scenario`` and writes one recording per camera into ``out_dir``
+    (created; files ``<node_id>.mcap``). ``progress(done, total)`` is called after each frame.
+    Returns the recordings' paths."""
+    from ..io.recording import RecordingWriter  # I/O only here: the rest of the module does none
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    room_vertices, room_triangles = scene_boxes_mesh(scenario.room)
+    total = scenario.frame_count * len(scenario.nodes)
+    done = 0
+    paths = []
+    for node_index, node in enumerate(scenario.nodes):
+        K = node.intrinsics
+        renderer = MeshRenderer(K)
+        model = sensor_model(node.sensor)
+        path = out / f"{node.node_id}.mcap"
+        metadata = {"scenario": scenario.name, "sensor": node.sensor, "seed": seed,
+                    "wearer": node.wearer, "parameters": scenario.parameters,
+                    "persons": [p.person_id for p in scenario.performers]}
+        with RecordingWriter(path, K, node_id=node.node_id, metadata=metadata) as writer:
+            for frame in range(scenario.frame_count):
+                true_pose = node.world_from_camera_true[frame]
+                camera_from_world = invert_rigid(true_pose)
+                renderer.clear()
+                renderer.draw(room_vertices, room_triangles, camera_from_mesh=camera_from_world,
+                              object_id=STATIC_SCENE_ID)
+                joints = {}
+                for performer in scenario.performers:
+                    joints[performer.person_id] = performer.body.tracker_joints(performer.motion, frame)
+                    if performer.person_id == node.wearer:
+                        continue
+                    renderer.draw(performer.body.pose(performer.motion, frame), performer.body.faces,
+                                  labels=performer.body.part_labels,
+                                  camera_from_mesh=camera_from_world, object_id=performer.person_id)
+                image = renderer.read()
+                rng = np.random.default_rng((seed, node_index, frame))
+                depth = model.apply(image.depth_m, K, rng)
+                writer.write(int(scenario.timestamps_ns[frame]), depth,
+                             node.world_from_camera_believed[frame], true_pose, joints,
+                             labels=image.labels, object_ids=image.object_ids)
+                done += 1
+                if progress is not None:
+                    progress(done, total)
+        paths.append(path)
+    return paths
+
+
+def _sensors_with_models() -> tuple[str, ...]:
+    from .sensor_noise import SENSOR_MODELS
+
+    return tuple(SENSOR_MODELS)
+
+
+def _body_factory(body_assets):
+    if body_assets is None:
+        return lambda motion: CapsuleBody(motion.skeleton)
+    from .makehuman import load_makehuman
+
+    body = load_makehuman(body_assets)  # errors name the missing file
+    return lambda motion: body

@@ -1,0 +1,96 @@
+"""Scenarios of the synthetic world (mutualmocap.synth.scenarios) and `mutualmocap synth`."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import mutualmocap as mm
+from mutualmocap.io.recording import open_recording
+from mutualmocap.synth.scenarios import SCENARIOS, build_scenario, table1_angles_rad, write_scenario
+
+
+def test_table1_sequence():
+    a = math.radians(10)
+    times = np.array([0.5, 1.0, 1.5, 2.0, 2.5, 4.0, 5.0, 5.5, 6.5, 7.0, 9.9])
+    expected = [0, 0, a / 2, a, a, 0, -a, -a, -a / 2, 0, 0]
+    np.testing.assert_allclose(table1_angles_rad(times, 10.0), expected, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_scenarios_build(name):
+    scenario = build_scenario(name, seconds=1.0, seed=3, frame_rate_hz=20.0)
+    assert scenario.frame_count == 21
+    assert np.all(np.diff(scenario.timestamps_ns) > 0) and scenario.timestamps_ns[0] == 0
+    for node in scenario.nodes:
+        for pose in (node.world_from_camera_true, node.world_from_camera_believed):
+            assert pose.shape == (21, 4, 4)
+            for m in pose[::5]:
+                mm.validate_rigid(m)
+    ids = [p.person_id for p in scenario.performers]
+    assert ids == list(range(1, len(ids) + 1))
+    if name == "group":
+        assert len(ids) in (3, 4)
+
+
+def test_headset_cameras_watch_each_other():
+    scenario = build_scenario("face-to-face", seconds=0.5, seed=2, frame_rate_hz=10.0)
+    first, second = scenario.nodes
+    other_head = scenario.performers[1].body.tracker_joints(scenario.performers[1].motion, 0)[0]
+    in_camera = mm.transform_points(mm.invert_rigid(first.world_from_camera_true[0]), other_head[None])[0]
+    u, v = first.intrinsics.project(in_camera[None])[0]
+    assert in_camera[2] > 1.0 and 0 <= u < first.intrinsics.width and 0 <= v < first.intrinsics.height
+
+
+def test_written_recordings_hold_what_the_cameras_saw(tmp_path):
+    scenario = build_scenario("face-to-face", seconds=0.3, seed=5, frame_rate_hz=10.0)
+    paths = write_scenario(scenario, tmp_path, seed=5)
+    assert len(paths) == 2
+    rec = open_recording(paths[0])
+    assert rec.intrinsics == scenario.nodes[0].intrinsics
+    frames = list(rec.frames())
+    assert len(frames) == scenario.frame_count
+    for k, f in enumerate(frames):
+        assert f.timestamp_ns == scenario.timestamps_ns[k]
+        assert set(f.joints_in_world) == {1, 2}
+        np.testing.assert_allclose(f.world_from_camera_true, scenario.nodes[0].world_from_camera_true[k])
+        partner = f.object_ids == 2
+        assert partner.sum() > 200                      # the other user is in view
+        assert not (f.object_ids == 1).any()            # the wearer is not drawn in its own view
+        assert (f.labels[partner] > 0).all()            # and every pixel of them has a part
+        assert (f.depth_m[partner] > 0).mean() > 0.7    # the sensor keeps most of them
+    again = build_scenario("face-to-face", seconds=0.3, seed=5, frame_rate_hz=10.0)
+    paths_again = write_scenario(again, tmp_path / "again", seed=5)
+    second = list(open_recording(paths_again[0]).frames())
+    for a, b in zip(frames, second):
+        assert np.array_equal(a.depth_m, b.depth_m)
+
+
+def test_bad_arguments_name_themselves():
+    with pytest.raises(ValueError, match="scenario: expected one of paper-table1"):
+        build_scenario("duel")
+    with pytest.raises(ValueError, match="seconds"):
+        build_scenario("group", seconds=-1)
+    with pytest.raises(ValueError, match="sensor"):
+        build_scenario("group", sensor="realsense-d435")
+    with pytest.raises(ValueError, match="axis"):
+        build_scenario("paper-table1", axis="sideways")
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "mutualmocap.cli", *args], capture_output=True, text=True)
+
+
+def test_cli_synth(tmp_path):
+    result = run_cli("synth", "paper-table1", "--out", str(tmp_path), "--seconds", "0.2", "--rate", "10",
+                     "--axis", "pitch")
+    assert result.returncode == 0, result.stderr
+    assert "wrote 1 recordings" in result.stdout
+    bad = run_cli("synth", "duel", "--out", str(tmp_path))
+    assert bad.returncode == 2 and "scenario: expected one of" in bad.stderr
+    missing = run_cli("synth", "group", "--out", str(tmp_path), "--body-assets", str(tmp_path / "nowhere"))
+    assert missing.returncode == 2 and "--body-assets" in missing.stderr
