@@ -442,6 +442,10 @@ class RecordingWriter:
             os.fsync(self._file.fileno())
             self._file.close()
             self._file = None
+            # mkstemp makes the file private (0600); a recording gets the usual permissions
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(self._tmp_path, 0o666 & ~umask)
             os.replace(self._tmp_path, self.path)
         except BaseException:
             self.abort()
