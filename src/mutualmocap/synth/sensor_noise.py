@@ -1,6 +1,8 @@
 """Depth sensor models: what a real camera makes of an ideal rendered depth image.
 
-Two families, deterministic given a seed (``numpy.random.Generator``):
+Two families, deterministic given a seed (``numpy.random.Generator``), run by the C++ core
+(``cpp/mutualmocap/sensor_noise.cpp``; each pixel draws from a counter-based generator, and its
+normal deviates are Irwin–Hall sums of four uniforms, whose tails end at ±3.5 σ):
 
 **Structured light** (the paper's ASUS Xtion PRO LIVE, Kinect v1): depth comes from the
 disparity between a projected dot pattern and the IR camera, ``d = f·b / z``.
