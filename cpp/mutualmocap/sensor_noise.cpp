@@ -20,18 +20,19 @@ inline std::uint64_t mix(std::uint64_t x) {
     return x ^ (x >> 31);
 }
 
-struct Random {
-    std::uint64_t seed;
+// One pixel's random numbers: draw k is SplitMix64 of (the pixel's key + k).
+struct PixelRandom {
+    std::uint64_t key;
+    PixelRandom(std::uint64_t seed, std::uint64_t pixel) : key(mix(seed ^ (pixel * 0x100000001b3ULL))) {}
     // Uniform in [0, 1).
-    double uniform(std::uint64_t pixel, std::uint64_t draw) const {
-        const std::uint64_t bits = mix(mix(seed ^ (pixel * 0x100000001b3ULL)) + draw);
-        return static_cast<double>(bits >> 11) * (1.0 / 9007199254740992.0);
+    double uniform(std::uint64_t draw) const {
+        return static_cast<double>(mix(key + draw) >> 11) * (1.0 / 9007199254740992.0);
     }
     // Nearly standard normal: the sum of four 16-bit uniforms of one draw, centred and scaled
     // to unit variance (Irwin–Hall; tails end at ±3.46 σ, which sensor noise never needs), at
     // a tenth of the cost of Box–Muller's logarithm and cosine.
-    double normal(std::uint64_t pixel, std::uint64_t draw) const {
-        const std::uint64_t bits = mix(mix(seed ^ (pixel * 0x100000001b3ULL)) + 1000 + draw);
+    double normal(std::uint64_t draw) const {
+        const std::uint64_t bits = mix(key + 1000 + draw);
         const double sum = static_cast<double>((bits & 0xffff) + ((bits >> 16) & 0xffff) +
                                                ((bits >> 32) & 0xffff) + (bits >> 48)) + 2.0;
         return (sum * (1.0 / 65536.0) - 2.0) * 1.7320508075688772;
@@ -85,7 +86,10 @@ MUTUALMOCAP_CLONES void surface_angles(const float* depth, const Intrinsics& k, 
                                        std::uint8_t* jump) {
     const int w = k.width, h = k.height;
     auto at = [&](int u, int v) { return static_cast<double>(depth[static_cast<std::size_t>(v) * w + u]); };
-    std::vector<double> inverse_depth(static_cast<std::size_t>(w) * h);  // 0 where no depth
+    // Scratch kept per thread between calls: a frame's buffers are large enough that freeing
+    // them returns the pages, and faulting them back in cost as much as the work.
+    thread_local std::vector<double> inverse_depth, ray_x, ray_y;
+    inverse_depth.resize(static_cast<std::size_t>(w) * h);  // 0 where no depth
     for (std::size_t p = 0; p < inverse_depth.size(); ++p) {
         inverse_depth[p] = depth[p] > 0.0f ? 1.0 / depth[p] : 0.0;
     }
@@ -116,7 +120,8 @@ MUTUALMOCAP_CLONES void surface_angles(const float* depth, const Intrinsics& k, 
         }
     }
     // Normals from central differences of the back-projected points (one-sided at the border).
-    std::vector<double> ray_x(static_cast<std::size_t>(w)), ray_y(static_cast<std::size_t>(h));
+    ray_x.resize(static_cast<std::size_t>(w));
+    ray_y.resize(static_cast<std::size_t>(h));
     for (int u = 0; u < w; ++u) ray_x[u] = (u - k.cx) / k.fx;
     for (int v = 0; v < h; ++v) ray_y[v] = (v - k.cy) / k.fy;
     auto point = [&](int u, int v, double out[3]) {
@@ -158,22 +163,24 @@ MUTUALMOCAP_CLONES void apply_structured_light(const float* depth, const Intrins
                                                std::uint64_t seed, float* out) {
     const int w = k.width, h = k.height;
     const std::size_t pixels = static_cast<std::size_t>(w) * h;
-    std::vector<double> theta(pixels);
-    std::vector<std::uint8_t> jump(pixels), shadow;
+    thread_local std::vector<double> theta;  // see surface_angles: kept between calls
+    thread_local std::vector<std::uint8_t> jump, shadow;
+    theta.resize(pixels);
+    jump.resize(pixels);
     surface_angles(depth, k, theta.data(), jump.data());
     projector_shadow(depth, k, params.projector_offset_m, shadow);
-    const Random random{seed};
     const double fb = params.reference_focal_px * std::fabs(params.projector_offset_m);
     const double step = params.disparity_step_px;
     const double cap_lateral = 80.0 * kPi / 180.0, cap_axial = 89.0 * kPi / 180.0;
     for (int v = 0; v < h; ++v) {
         for (int u = 0; u < w; ++u) {
             const std::size_t p = static_cast<std::size_t>(v) * w + u;
+            const PixelRandom random(seed, p);
             // lateral noise: the depth read at a jittered position (Nguyen et al. 2012)
             const double lateral = std::min(theta[p], cap_lateral);
             const double sigma_px = 0.8 + 0.035 * lateral / (kPi / 2 - lateral);
-            const long su = std::lround(u + random.normal(p, 0) * sigma_px);
-            const long sv = std::lround(v + random.normal(p, 1) * sigma_px);
+            const long su = std::lround(u + random.normal(0) * sigma_px);
+            const long sv = std::lround(v + random.normal(1) * sigma_px);
             const int ju = static_cast<int>(std::clamp<long>(su, 0, w - 1));
             const int jv = static_cast<int>(std::clamp<long>(sv, 0, h - 1));
             const double read = depth[static_cast<std::size_t>(jv) * w + ju];
@@ -184,14 +191,14 @@ MUTUALMOCAP_CLONES void apply_structured_light(const float* depth, const Intrins
             const double axial = std::min(theta[p], cap_axial);
             const double sigma_z = 0.0012 + 0.0019 * (read - 0.4) * (read - 0.4) +
                                    0.0001 / std::sqrt(read) * axial * axial / ((kPi / 2 - axial) * (kPi / 2 - axial));
-            double z = read + random.normal(p, 2) * sigma_z;
+            double z = read + random.normal(2) * sigma_z;
             // disparity resolved to `step` at the reference focal length (Khoshelham & Elberink)
             const double disparity = std::nearbyint(fb / std::max(z, 1e-3) / step) * step;
             z = fb / std::max(disparity, step);
             bool keep = z >= params.min_range_m && z <= params.max_range_m;
-            keep = keep && random.uniform(p, 3) >= grazing(theta[p], jump[p] != 0, params.grazing_start_deg,
+            keep = keep && random.uniform(3) >= grazing(theta[p], jump[p] != 0, params.grazing_start_deg,
                                                            params.grazing_end_deg);
-            keep = keep && !(jump[p] && random.uniform(p, 4) < params.edge_dropout);
+            keep = keep && !(jump[p] && random.uniform(4) < params.edge_dropout);
             out[p] = keep ? static_cast<float>(z) : 0.0f;
         }
     }
@@ -202,10 +209,11 @@ MUTUALMOCAP_CLONES void apply_time_of_flight(const float* depth, const Intrinsic
                                              std::uint64_t seed, float* out) {
     const int w = k.width, h = k.height;
     const std::size_t pixels = static_cast<std::size_t>(w) * h;
-    std::vector<double> theta(pixels);
-    std::vector<std::uint8_t> jump(pixels);
+    thread_local std::vector<double> theta;  // see surface_angles: kept between calls
+    thread_local std::vector<std::uint8_t> jump;
+    theta.resize(pixels);
+    jump.resize(pixels);
     surface_angles(depth, k, theta.data(), jump.data());
-    const Random random{seed};
     for (int v = 0; v < h; ++v) {
         for (int u = 0; u < w; ++u) {
             const std::size_t p = static_cast<std::size_t>(v) * w + u;
@@ -214,18 +222,19 @@ MUTUALMOCAP_CLONES void apply_time_of_flight(const float* depth, const Intrinsic
                 out[p] = 0.0f;
                 continue;
             }
-            double z = d + random.normal(p, 0) * (params.noise_m + params.noise_per_m * d);
-            if (jump[p] && random.uniform(p, 1) < params.flying_pixels) {
+            const PixelRandom random(seed, p);
+            double z = d + random.normal(0) * (params.noise_m + params.noise_per_m * d);
+            if (jump[p] && random.uniform(1) < params.flying_pixels) {
                 // a flying pixel: somewhere between this surface and the farthest neighbour's
                 double other = 0.0;
                 if (u > 0) other = std::max(other, static_cast<double>(depth[p - 1]));
                 if (u + 1 < w) other = std::max(other, static_cast<double>(depth[p + 1]));
                 if (v > 0) other = std::max(other, static_cast<double>(depth[p - w]));
                 if (v + 1 < h) other = std::max(other, static_cast<double>(depth[p + w]));
-                if (other > 0.0) z = d + random.uniform(p, 2) * (other - d);
+                if (other > 0.0) z = d + random.uniform(2) * (other - d);
             }
             bool keep = z >= params.min_range_m && z <= params.max_range_m;
-            keep = keep && random.uniform(p, 3) >= grazing(theta[p], jump[p] != 0, params.grazing_start_deg,
+            keep = keep && random.uniform(3) >= grazing(theta[p], jump[p] != 0, params.grazing_start_deg,
                                                            params.grazing_end_deg);
             out[p] = keep ? static_cast<float>(z) : 0.0f;
         }
