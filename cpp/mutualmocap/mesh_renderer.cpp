@@ -186,11 +186,11 @@ void MeshRenderer::clip_and_draw(const ClipVertex (&triangle)[3], std::uint8_t o
 }
 
 MeshRenderer::ScreenVertex MeshRenderer::project(const ClipVertex& v) const {
-    const double u = camera_.fx * v.x / v.z + camera_.cx;
-    const double w = camera_.fy * v.y / v.z + camera_.cy;
+    const double inv_z = 1.0 / v.z;
+    const double u = camera_.fx * v.x * inv_z + camera_.cx;
+    const double w = camera_.fy * v.y * inv_z + camera_.cy;
     return ScreenVertex{static_cast<std::int64_t>(std::floor(u * kSubpixel + 0.5)),
-                        static_cast<std::int64_t>(std::floor(w * kSubpixel + 0.5)), 1.0 / v.z,
-                        v.label};
+                        static_cast<std::int64_t>(std::floor(w * kSubpixel + 0.5)), inv_z, v.label};
 }
 
 // Rasterises one triangle in front of the camera and inside the guard band: pixel centres,
@@ -215,13 +215,20 @@ void MeshRenderer::draw_triangle(const ScreenVertex& a, const ScreenVertex& b,
     const std::int64_t bias1 = edge_bias(p[2], p[0]);
     const std::int64_t bias2 = edge_bias(p[0], p[1]);
     const double area_d = static_cast<double>(area);
+    // Edge functions step by a constant per pixel: E_ij(x + 1) = E_ij(x) − 256 (y_j − y_i).
+    const std::int64_t step0 = -(p[2].y - p[1].y) << kSubpixelBits;
+    const std::int64_t step1 = -(p[0].y - p[2].y) << kSubpixelBits;
+    const std::int64_t step2 = -(p[1].y - p[0].y) << kSubpixelBits;
     for (std::int64_t y = y0; y <= y1; ++y) {
         const std::int64_t py = y << kSubpixelBits;
+        const std::int64_t px0 = x0 << kSubpixelBits;
+        std::int64_t w0 = edge_function(p[1], p[2], px0, py) - step0;
+        std::int64_t w1 = edge_function(p[2], p[0], px0, py) - step1;
+        std::int64_t w2 = edge_function(p[0], p[1], px0, py) - step2;
         for (std::int64_t x = x0; x <= x1; ++x) {
-            const std::int64_t px = x << kSubpixelBits;
-            const std::int64_t w0 = edge_function(p[1], p[2], px, py);
-            const std::int64_t w1 = edge_function(p[2], p[0], px, py);
-            const std::int64_t w2 = edge_function(p[0], p[1], px, py);
+            w0 += step0;
+            w1 += step1;
+            w2 += step2;
             if (w0 + bias0 < 0 || w1 + bias1 < 0 || w2 + bias2 < 0) continue;
             const double q = static_cast<double>(w0) * v[0]->inv_z + static_cast<double>(w1) * v[1]->inv_z +
                              static_cast<double>(w2) * v[2]->inv_z;

@@ -80,82 +80,127 @@ void projector_shadow(const float* depth, const Intrinsics& k, double offset_m,
     }
 }
 
+// One image row of surface_angles: `inverse` and `depth` point at the padded row above it,
+// `ray_x` at the padded column -1. Restrict pointers and selects only, so that it vectorises.
+MUTUALMOCAP_CLONES void angle_row(const double* __restrict inverse, const double* __restrict depth,
+                                  const double* __restrict ray_x, double ry_up, double ry,
+                                  double ry_down, int w, int pw, double* __restrict theta,
+                                  std::uint8_t* __restrict jump) {
+    const double tau = kJumpInverseDepth;
+    const double* up = inverse;
+    const double* row = inverse + pw;
+    const double* down = inverse + 2 * pw;
+    const double* zu = depth;
+    const double* z0 = depth + pw;
+    const double* zd = depth + 2 * pw;
+    for (int u = 0; u < w; ++u) {
+        // Jumps: a bend of 1/depth across the pixel, or, with one side missing, a step (which
+        // any slanted surface has, so it must be five times larger).
+        const double c = row[u];
+        const double l = row[u - 1], r = row[u + 1], t = up[u], b = down[u];
+        const int has_l = static_cast<int>(l > 0.0), has_r = static_cast<int>(r > 0.0);
+        const int has_t = static_cast<int>(t > 0.0), has_b = static_cast<int>(b > 0.0);
+        const double step_x = has_l ? std::fabs(c - l) : std::fabs(r - c);
+        const double step_y = has_t ? std::fabs(c - t) : std::fabs(b - c);
+        const int jump_x = (has_l & has_r) ? static_cast<int>(std::fabs(r - 2.0 * c + l) > tau)
+                                           : ((has_l | has_r) & static_cast<int>(step_x > 5.0 * tau));
+        const int jump_y = (has_t & has_b) ? static_cast<int>(std::fabs(b - 2.0 * c + t) > tau)
+                                           : ((has_t | has_b) & static_cast<int>(step_y > 5.0 * tau));
+        const int is_jump = (jump_x | jump_y) & static_cast<int>(c > 0.0);
+        jump[u] = static_cast<std::uint8_t>(is_jump);
+        // Normals from central differences of the back-projected points.
+        const double zl = z0[u - 1], zr = z0[u + 1], zt = zu[u], zb = zd[u], zc = z0[u];
+        const double ax = ray_x[u + 2] * zr - ray_x[u] * zl, ay = ry * (zr - zl), az = zr - zl;
+        const double bx = ray_x[u + 1] * (zb - zt), by = ry_down * zb - ry_up * zt, bz = zb - zt;
+        const double nx = ay * bz - az * by, ny = az * bx - ax * bz, nz = ax * by - ay * bx;
+        const double rx = ray_x[u + 1];
+        const double norm = std::sqrt((nx * nx + ny * ny + nz * nz) * (rx * rx + ry * ry + 1.0));
+        const double cosine = std::fabs(nx * rx + ny * ry + nz) / (norm > 0.0 ? norm : 1.0);
+        const double angle = fast_acos(std::min(std::max(cosine, 0.0), 1.0));
+        const int missing = static_cast<int>(zc <= 0.0) | static_cast<int>(zl <= 0.0) |
+                            static_cast<int>(zr <= 0.0) | static_cast<int>(zt <= 0.0) |
+                            static_cast<int>(zb <= 0.0) | is_jump | static_cast<int>(norm <= 0.0);
+        theta[u] = missing ? kPi / 2 : angle;
+    }
+}
+
+// One output row of the structured-light model; restrict pointers and selects, so that it
+// vectorises (the jittered read is a gather).
+MUTUALMOCAP_CLONES void structured_light_row(const float* __restrict depth,
+                                             const double* __restrict theta,
+                                             const std::uint8_t* __restrict jump,
+                                             const std::uint8_t* __restrict shadow, int v, int w,
+                                             int h, const StructuredLightParams params,
+                                             std::uint64_t seed, float* __restrict out) {
+    const double fb = params.reference_focal_px * std::fabs(params.projector_offset_m);
+    const double step = params.disparity_step_px;
+    const double cap_lateral = 80.0 * kPi / 180.0, cap_axial = 89.0 * kPi / 180.0;
+    const double graze_scale = 180.0 / kPi / (params.grazing_end_deg - params.grazing_start_deg);
+    const double graze_start = params.grazing_start_deg / (params.grazing_end_deg - params.grazing_start_deg);
+    for (int u = 0; u < w; ++u) {
+        const std::uint64_t p = static_cast<std::uint64_t>(v) * static_cast<std::uint64_t>(w) + u;
+        const PixelRandom random(seed, p);
+        // lateral noise: the depth read at a jittered position (Nguyen et al. 2012)
+        const double lateral = std::min(theta[u], cap_lateral);
+        const double sigma_px = 0.8 + 0.035 * lateral / (kPi / 2 - lateral);
+        const double su = std::floor(u + random.normal(0) * sigma_px + 0.5);
+        const double sv = std::floor(v + random.normal(1) * sigma_px + 0.5);
+        const int ju = static_cast<int>(std::min(std::max(su, 0.0), w - 1.0));
+        const int jv = static_cast<int>(std::min(std::max(sv, 0.0), h - 1.0));
+        const double read = depth[jv * w + ju];
+        const double safe = read > 0.0 ? read : 1.0;
+        const double axial = std::min(theta[u], cap_axial);
+        const double sigma_z = 0.0012 + 0.0019 * (safe - 0.4) * (safe - 0.4) +
+                               0.0001 / std::sqrt(safe) * axial * axial /
+                                   ((kPi / 2 - axial) * (kPi / 2 - axial));
+        const double noisy = safe + random.normal(2) * sigma_z;
+        // disparity resolved to `step` at the reference focal length (Khoshelham & Elberink)
+        const double disparity = std::nearbyint(fb / std::max(noisy, 1e-3) / step) * step;
+        const double z = fb / std::max(disparity, step);
+        const double graze = jump[u] ? 0.0 : std::min(std::max(theta[u] * graze_scale - graze_start, 0.0), 1.0);
+        const int keep = static_cast<int>(read > 0.0) & static_cast<int>(shadow[u] == 0) &
+                         static_cast<int>(z >= params.min_range_m) & static_cast<int>(z <= params.max_range_m) &
+                         static_cast<int>(random.uniform(3) >= graze) &
+                         (static_cast<int>(jump[u] == 0) | static_cast<int>(random.uniform(4) >= params.edge_dropout));
+        out[u] = keep ? static_cast<float>(z) : 0.0f;
+    }
+}
+
 }  // namespace
 
 MUTUALMOCAP_CLONES void surface_angles(const float* depth, const Intrinsics& k, double* theta,
                                        std::uint8_t* jump) {
-    const int w = k.width, h = k.height;
-    auto at = [&](int u, int v) { return static_cast<double>(depth[static_cast<std::size_t>(v) * w + u]); };
-    // Scratch kept per thread between calls: a frame's buffers are large enough that freeing
-    // them returns the pages, and faulting them back in cost as much as the work.
-    thread_local std::vector<double> inverse_depth, ray_x, ray_y;
-    inverse_depth.resize(static_cast<std::size_t>(w) * h);  // 0 where no depth
-    for (std::size_t p = 0; p < inverse_depth.size(); ++p) {
-        inverse_depth[p] = depth[p] > 0.0f ? 1.0 / depth[p] : 0.0;
-    }
-    auto inv = [&](int u, int v) { return inverse_depth[static_cast<std::size_t>(v) * w + u]; };
-    // Jumps first: a bend of 1/depth across the pixel, or a large step where one side is missing.
-    for (int v = 0; v < h; ++v) {
-        for (int u = 0; u < w; ++u) {
-            const double z = at(u, v);
-            bool is_jump = false;
-            if (z > 0.0) {
-                const double inverse = inv(u, v);
-                const int du[2] = {1, 0}, dv[2] = {0, 1};
-                for (int axis = 0; axis < 2; ++axis) {
-                    const int ub = u - du[axis], vb = v - dv[axis], ua = u + du[axis], va = v + dv[axis];
-                    const double before = ub >= 0 && vb >= 0 ? inv(ub, vb) : 0.0;
-                    const double after = ua < w && va < h ? inv(ua, va) : 0.0;
-                    const bool has_before = before > 0.0, has_after = after > 0.0;
-                    if (has_before && has_after) {
-                        is_jump |= std::fabs(after - 2.0 * inverse + before) > kJumpInverseDepth;
-                    } else if (has_before || has_after) {
-                        // a step, unlike a bend, is there on any slanted surface: five times larger
-                        const double step = has_before ? std::fabs(inverse - before) : std::fabs(after - inverse);
-                        is_jump |= step > 5.0 * kJumpInverseDepth;
-                    }
-                }
-            }
-            jump[static_cast<std::size_t>(v) * w + u] = is_jump ? 1 : 0;
+    const int w = k.width, h = k.height, pw = w + 2;
+    // Images padded by one pixel, so that every pixel has four neighbours in memory and the
+    // loops below run without branches (they vectorise): 1/depth with 0 (no depth) beyond the
+    // image, and depth with the edge repeated (one-sided differences at the border). Kept per
+    // thread between calls: freeing them returns the pages, and faulting them back in cost as
+    // much as the work.
+    thread_local std::vector<double> inverse, edge_depth, ray_x, ray_y;
+    inverse.assign(static_cast<std::size_t>(h + 2) * pw, 0.0);
+    edge_depth.resize(inverse.size());
+    ray_x.resize(static_cast<std::size_t>(pw));
+    ray_y.resize(static_cast<std::size_t>(h + 2));
+    for (int vv = 0; vv < h + 2; ++vv) {
+        const int v = std::clamp(vv - 1, 0, h - 1);
+        for (int uu = 0; uu < pw; ++uu) {
+            const int u = std::clamp(uu - 1, 0, w - 1);
+            const double z = depth[static_cast<std::size_t>(v) * w + u];
+            edge_depth[static_cast<std::size_t>(vv) * pw + uu] = z;
+            const bool inside = vv == v + 1 && uu == u + 1;
+            if (inside && z > 0.0) inverse[static_cast<std::size_t>(vv) * pw + uu] = 1.0 / z;
         }
+        ray_y[vv] = (vv - 1 - k.cy) / k.fy;
     }
-    // Normals from central differences of the back-projected points (one-sided at the border).
-    ray_x.resize(static_cast<std::size_t>(w));
-    ray_y.resize(static_cast<std::size_t>(h));
-    for (int u = 0; u < w; ++u) ray_x[u] = (u - k.cx) / k.fx;
-    for (int v = 0; v < h; ++v) ray_y[v] = (v - k.cy) / k.fy;
-    auto point = [&](int u, int v, double out[3]) {
-        const double z = at(u, v);
-        out[0] = ray_x[u] * z;
-        out[1] = ray_y[v] * z;
-        out[2] = z;
-    };
+    for (int uu = 0; uu < pw; ++uu) ray_x[uu] = (uu - 1 - k.cx) / k.fx;
     for (int v = 0; v < h; ++v) {
-        for (int u = 0; u < w; ++u) {
-            const std::size_t p = static_cast<std::size_t>(v) * w + u;
-            const int ul = std::max(u - 1, 0), ur = std::min(u + 1, w - 1);
-            const int vu = std::max(v - 1, 0), vd = std::min(v + 1, h - 1);
-            const bool missing = at(u, v) <= 0.0 || at(ul, v) <= 0.0 || at(ur, v) <= 0.0 ||
-                                 at(u, vu) <= 0.0 || at(u, vd) <= 0.0;
-            if (missing || jump[p] || ul == ur || vu == vd) {
-                theta[p] = kPi / 2;
-                continue;
-            }
-            double left[3], right[3], up[3], down[3];
-            point(ul, v, left);
-            point(ur, v, right);
-            point(u, vu, up);
-            point(u, vd, down);
-            const double a[3] = {right[0] - left[0], right[1] - left[1], right[2] - left[2]};
-            const double b[3] = {down[0] - up[0], down[1] - up[1], down[2] - up[2]};
-            const double n[3] = {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
-            const double ray[3] = {ray_x[u], ray_y[v], 1.0};
-            const double norm = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]) *
-                                std::sqrt(ray[0] * ray[0] + ray[1] * ray[1] + 1.0);
-            const double cosine = norm > 0.0 ? std::fabs(n[0] * ray[0] + n[1] * ray[1] + n[2] * ray[2]) / norm : 0.0;
-            theta[p] = fast_acos(std::clamp(cosine, 0.0, 1.0));
-        }
+        const std::size_t top = static_cast<std::size_t>(v) * pw + 1;
+        angle_row(inverse.data() + top, edge_depth.data() + top, ray_x.data(), ray_y[v], ray_y[v + 1],
+                  ray_y[v + 2], w, pw, theta + static_cast<std::size_t>(v) * w,
+                  jump + static_cast<std::size_t>(v) * w);
     }
+    // One-pixel-wide images have no differences to take: every pixel counts as an edge.
+    if (w == 1 || h == 1) std::fill(theta, theta + static_cast<std::size_t>(w) * h, kPi / 2);
 }
 
 MUTUALMOCAP_CLONES void apply_structured_light(const float* depth, const Intrinsics& k,
@@ -169,38 +214,10 @@ MUTUALMOCAP_CLONES void apply_structured_light(const float* depth, const Intrins
     jump.resize(pixels);
     surface_angles(depth, k, theta.data(), jump.data());
     projector_shadow(depth, k, params.projector_offset_m, shadow);
-    const double fb = params.reference_focal_px * std::fabs(params.projector_offset_m);
-    const double step = params.disparity_step_px;
-    const double cap_lateral = 80.0 * kPi / 180.0, cap_axial = 89.0 * kPi / 180.0;
     for (int v = 0; v < h; ++v) {
-        for (int u = 0; u < w; ++u) {
-            const std::size_t p = static_cast<std::size_t>(v) * w + u;
-            const PixelRandom random(seed, p);
-            // lateral noise: the depth read at a jittered position (Nguyen et al. 2012)
-            const double lateral = std::min(theta[p], cap_lateral);
-            const double sigma_px = 0.8 + 0.035 * lateral / (kPi / 2 - lateral);
-            const long su = std::lround(u + random.normal(0) * sigma_px);
-            const long sv = std::lround(v + random.normal(1) * sigma_px);
-            const int ju = static_cast<int>(std::clamp<long>(su, 0, w - 1));
-            const int jv = static_cast<int>(std::clamp<long>(sv, 0, h - 1));
-            const double read = depth[static_cast<std::size_t>(jv) * w + ju];
-            if (!(read > 0.0) || shadow[p]) {
-                out[p] = 0.0f;
-                continue;
-            }
-            const double axial = std::min(theta[p], cap_axial);
-            const double sigma_z = 0.0012 + 0.0019 * (read - 0.4) * (read - 0.4) +
-                                   0.0001 / std::sqrt(read) * axial * axial / ((kPi / 2 - axial) * (kPi / 2 - axial));
-            double z = read + random.normal(2) * sigma_z;
-            // disparity resolved to `step` at the reference focal length (Khoshelham & Elberink)
-            const double disparity = std::nearbyint(fb / std::max(z, 1e-3) / step) * step;
-            z = fb / std::max(disparity, step);
-            bool keep = z >= params.min_range_m && z <= params.max_range_m;
-            keep = keep && random.uniform(3) >= grazing(theta[p], jump[p] != 0, params.grazing_start_deg,
-                                                           params.grazing_end_deg);
-            keep = keep && !(jump[p] && random.uniform(4) < params.edge_dropout);
-            out[p] = keep ? static_cast<float>(z) : 0.0f;
-        }
+        const std::size_t row = static_cast<std::size_t>(v) * w;
+        structured_light_row(depth, theta.data() + row, jump.data() + row, shadow.data() + row, v, w, h,
+                             params, seed, out + row);
     }
 }
 

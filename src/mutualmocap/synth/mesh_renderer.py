@@ -100,7 +100,8 @@ def _array(value, name: str, dtype, ndim: int, columns: int | None) -> np.ndarra
         if array.size and not np.issubdtype(array.dtype, np.integer):
             raise TypeError(f"{name}: expected integers, got dtype {array.dtype}")
         info = np.iinfo(dtype)
-        if array.size and (array.min() < info.min or array.max() > info.max):
+        # an array of the target type cannot be out of its range (the core checks the indices)
+        if array.size and array.dtype != dtype and (array.min() < info.min or array.max() > info.max):
             raise ValueError(f"{name}: expected values in [{info.min}, {info.max}], got "
                              f"[{array.min()}, {array.max()}]")
     return np.ascontiguousarray(array, dtype=dtype)
