@@ -216,9 +216,11 @@ void MeshRenderer::draw_triangle(const ScreenVertex& a, const ScreenVertex& b,
     const std::int64_t bias2 = edge_bias(p[0], p[1]);
     const double area_d = static_cast<double>(area);
     // Edge functions step by a constant per pixel: E_ij(x + 1) = E_ij(x) − 256 (y_j − y_i).
-    const std::int64_t step0 = -(p[2].y - p[1].y) << kSubpixelBits;
-    const std::int64_t step1 = -(p[0].y - p[2].y) << kSubpixelBits;
-    const std::int64_t step2 = -(p[1].y - p[0].y) << kSubpixelBits;
+    // (a multiplication: shifting a negative value left is undefined in C++17)
+    constexpr std::int64_t kPixel = std::int64_t{1} << kSubpixelBits;
+    const std::int64_t step0 = -(p[2].y - p[1].y) * kPixel;
+    const std::int64_t step1 = -(p[0].y - p[2].y) * kPixel;
+    const std::int64_t step2 = -(p[1].y - p[0].y) * kPixel;
     for (std::int64_t y = y0; y <= y1; ++y) {
         const std::int64_t py = y << kSubpixelBits;
         const std::int64_t px0 = x0 << kSubpixelBits;
