@@ -94,3 +94,43 @@ def test_cli_synth(tmp_path):
     assert bad.returncode == 2 and "scenario: expected one of" in bad.stderr
     missing = run_cli("synth", "group", "--out", str(tmp_path), "--body-assets", str(tmp_path / "nowhere"))
     assert missing.returncode == 2 and "--body-assets" in missing.stderr
+
+
+@pytest.mark.parametrize("name", ["face-to-face", "paper-table1"])
+def test_ground_truth_joints_land_on_their_own_body(name):
+    """Every in-view ground-truth joint projects onto its own person's pixels, or onto something
+    nearer to the camera than the joint (occluded)."""
+    from mutualmocap.synth.mesh_renderer import STATIC_SCENE_ID, MeshRenderer
+    from mutualmocap.synth.room import scene_boxes_mesh
+
+    scenario = build_scenario(name, seconds=1.0, seed=6, frame_rate_hz=10.0)
+    room_vertices, room_triangles = scene_boxes_mesh(scenario.room)
+    node = scenario.nodes[0]
+    K = node.intrinsics
+    renderer = MeshRenderer(K)
+    checked = on_body = 0
+    for frame in range(0, scenario.frame_count, 3):
+        camera_from_world = mm.invert_rigid(node.world_from_camera_true[frame])
+        renderer.clear()
+        renderer.draw(room_vertices, room_triangles, camera_from_mesh=camera_from_world, object_id=STATIC_SCENE_ID)
+        for p in scenario.performers:
+            if p.person_id != node.wearer:
+                renderer.draw(p.body.pose(p.motion, frame), p.body.faces, labels=p.body.part_labels,
+                              camera_from_mesh=camera_from_world, object_id=p.person_id)
+        image = renderer.read()
+        for p in scenario.performers:
+            if p.person_id == node.wearer:
+                continue
+            joints = mm.transform_points(camera_from_world, p.body.tracker_joints(p.motion, frame))
+            for joint in joints:
+                if joint[2] <= 0.1:
+                    continue
+                u, v = np.rint(K.project(joint)).astype(int)
+                if not (0 <= u < K.width and 0 <= v < K.height):
+                    continue
+                checked += 1
+                if image.object_ids[v, u] == p.person_id:
+                    on_body += 1
+                else:  # occluded: something nearer than the joint covers it
+                    assert 0 < image.depth_m[v, u] < joint[2], (frame, joint, image.object_ids[v, u])
+    assert checked >= 20 and on_body / checked > 0.8
