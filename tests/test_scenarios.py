@@ -134,3 +134,17 @@ def test_ground_truth_joints_land_on_their_own_body(name):
                 else:  # occluded: something nearer than the joint covers it
                     assert 0 < image.depth_m[v, u] < joint[2], (frame, joint, image.object_ids[v, u])
     assert checked >= 20 and on_body / checked > 0.8
+
+
+ASSETS = __import__("pathlib").Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bodymodel" / "makehuman"
+
+
+@pytest.mark.skipif(not (ASSETS / "3dobjs" / "base.obj").is_file(),
+                    reason=f"MakeHuman assets not found at {ASSETS} (shared data folder absent)")
+def test_makehuman_people_differ_and_match_their_motion():
+    scenario = build_scenario("face-to-face", seconds=0.2, seed=4, frame_rate_hz=10.0, body_assets=ASSETS)
+    heights = [p.body.height_m for p in scenario.performers]
+    assert abs(heights[0] - heights[1]) > 0.005 and all(1.5 < h < 1.95 for h in heights)
+    for p in scenario.performers:
+        head = p.body.tracker_joints(p.motion, 0)[0]
+        assert abs(head[1] - 0.93 * p.body.height_m) < 0.15  # the head joint near the top

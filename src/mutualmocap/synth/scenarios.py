@@ -8,7 +8,8 @@
   talking, each headset's camera watching the other.
 - ``group``: three or four users around the table, each camera watching the others.
 
-A scenario is built in memory (:func:`build_scenario`) and written by :func:`write_scenario`, one
+People are 1.55–1.90 m tall and, with MakeHuman bodies, of varied adult shapes, all drawn
+from the seed. A scenario is built in memory (:func:`build_scenario`) and written by :func:`write_scenario`, one
 recording per camera (:mod:`mutualmocap.io.recording`): the sensor model's depth, the pose the
 node believes and the true one, every person's 15 ground-truth joints, and the ideal part-label
 and person-id images. A headset camera does not see its own wearer (the body is not drawn in its
@@ -121,14 +122,15 @@ def build_scenario(name: str, *, seconds: float = 10.0, seed: int = 0, sensor: s
     count = int(math.floor(seconds * rate + 1e-9)) + 1
     times_s = np.arange(count) / rate
     timestamps = np.round(times_s * 1e9).astype(np.int64)
-    make_body = _body_factory(body_assets)
+    make_body = _body_factory(body_assets, np.random.default_rng((seed, 1)))
 
     if name == "paper-table1":
         distance = 2.5
-        motion = conversation_motion(max(seconds, 1.0), frame_rate_hz=rate, seed=seed,
+        height = float(rng.uniform(1.55, 1.90))
+        motion = conversation_motion(max(seconds, 1.0), frame_rate_hz=rate, seed=seed, height_m=height,
                                      facing_rad=math.pi, position_m=(0.0, 0.0, distance),
                                      behaviours=("weight_shift", "gesturing", "nodding"))
-        performers = [Performer(1, make_body(motion), motion.frames(0, count))]
+        performers = [Performer(1, make_body(motion, height), motion.frames(0, count))]
         angles = table1_angles_rad(times_s, amplitude_deg)
         position = np.array([0.0, 1.2, 0.0])
         poses = np.stack([camera_pose(position, **{f"{axis}_rad": float(a)}) for a in angles])
@@ -147,10 +149,12 @@ def build_scenario(name: str, *, seconds: float = 10.0, seed: int = 0, sensor: s
             heading = 2 * math.pi * k / users  # around the circle, from -Z
             position = (radius * math.sin(heading), 0.0, -radius * math.cos(heading))
             facing = heading  # facing +Z when heading is 0: towards the centre
+            height = float(rng.uniform(1.55, 1.90))
             motion = conversation_motion(max(seconds, 1.0), frame_rate_hz=rate, seed=seed * 101 + k,
-                                         facing_rad=facing, position_m=position).frames(0, count)
+                                         height_m=height, facing_rad=facing,
+                                         position_m=position).frames(0, count)
             person = k + 1
-            performers.append(Performer(person, make_body(motion), motion))
+            performers.append(Performer(person, make_body(motion, height), motion))
             world_from_hmd = world_from_hmd_from_motion(motion)
             true = world_from_hmd @ mount
             believed = believed_poses(true, timestamps, seed=seed * 7919 + k)
@@ -218,10 +222,21 @@ def _sensors_with_models() -> tuple[str, ...]:
     return tuple(SENSOR_MODELS)
 
 
-def _body_factory(body_assets):
+def _body_factory(body_assets, rng: np.random.Generator):
+    """Bodies for the performers, ``make(motion, height_m)``: capsules on each motion's own
+    skeleton, or MakeHuman bodies of that height and varied adult shapes (gender, age 25–60,
+    muscle, weight, a little clothing and hair) drawn from ``rng``, one per person."""
     if body_assets is None:
-        return lambda motion: CapsuleBody(motion.skeleton)
-    from .makehuman import load_makehuman
+        return lambda motion, height_m: CapsuleBody(motion.skeleton)
+    from .makehuman import BodyShape, load_makehuman
 
-    body = load_makehuman(body_assets)  # errors name the missing file
-    return lambda motion: body
+    load_makehuman(body_assets)  # a missing or bad folder fails here, before any shaping
+
+    def make(motion, height_m):
+        shape = BodyShape(gender=float(rng.uniform()), age=float(rng.uniform(0.5, 0.7)),
+                          muscle=float(rng.uniform(0.3, 0.7)), weight=float(rng.uniform(0.3, 0.7)),
+                          height_m=height_m, clothing_m=float(rng.uniform(0.0, 0.012)),
+                          hair_m=float(rng.uniform(0.0, 0.03)))
+        return load_makehuman(body_assets, shape=shape)
+
+    return make
