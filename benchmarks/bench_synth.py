@@ -5,8 +5,9 @@ room (docs/synthetic-world.md):
 
 - ``skin``: posing the body for one frame (MakeHuman linear blend skinning when the assets are
   given with ``--body-assets``, else the capsule body);
-- ``render``: room + body into depth, labels and ids (ours: ``MeshRenderer``; peer: OpenCV 5's
-  ``cv2.triangleRasterizeDepth`` on the same triangles, depth only);
+- ``render``: room + body into depth, labels and ids (ours: ``MeshRenderer``, back faces of the
+  closed body culled; peer: OpenCV 5's ``cv2.triangleRasterizeDepth`` on the same triangles,
+  depth only, culling off as the room needs);
 - ``sensor``: the Xtion structured-light model;
 - ``frame``: the three together, the figure of the issue's target (≥ 300 frames/s);
 - ``scenario``: ``mutualmocap synth face-to-face`` for 10 s at 60 Hz, two users (target < 20 s).
@@ -74,7 +75,8 @@ def main(argv: list[str] | None = None) -> int:
     def render(vertices):
         renderer.clear()
         renderer.draw(room_vertices, room_triangles, camera_from_mesh=camera_from_world, object_id=STATIC_SCENE_ID)
-        renderer.draw(vertices, body.faces, labels=body.part_labels, camera_from_mesh=camera_from_world, object_id=1)
+        renderer.draw(vertices, body.faces, labels=body.part_labels, camera_from_mesh=camera_from_world, object_id=1,
+                      cull_back_faces=True)
         return renderer.read()
 
     steps = {"skin": [], "render": [], "sensor": [], "frame": []}

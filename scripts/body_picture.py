@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     renderer.draw(room_vertices, room_triangles, camera_from_mesh=camera_from_world,
                   object_id=STATIC_SCENE_ID)
     renderer.draw(vertices, body.faces, labels=body.part_labels,
-                  camera_from_mesh=camera_from_world, object_id=1)
+                  camera_from_mesh=camera_from_world, object_id=1, cull_back_faces=True)
     rendered = renderer.read()
     noisy = sensor_model(profile.name).apply(rendered.depth_m, K, np.random.default_rng(args.seed))
 

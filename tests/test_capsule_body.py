@@ -71,3 +71,23 @@ def test_bad_input():
         body.pose(other, 0)
     with pytest.raises(ValueError, match="CMU naming"):
         CapsuleBody(other.skeleton)
+
+
+def test_capsules_are_closed_and_wound_outwards():
+    """Culling back faces (counter-clockwise seen from outside) changes no pixel."""
+    import mutualmocap as mm
+    from mutualmocap.synth.mesh_renderer import MeshRenderer
+
+    motion = conversation_motion(1.0, seed=2, facing_rad=np.pi, position_m=(0.0, 0.0, 2.2))
+    body = CapsuleBody(motion.skeleton)
+    K = mm.Intrinsics.from_fov(160, 120, 58.0)
+    camera_from_world = mm.invert_rigid(mm.camera_pose((0.0, 1.2, 0.0)))
+    images = []
+    for cull in (False, True):
+        renderer = MeshRenderer(K)
+        renderer.draw(body.pose(motion, 20), body.faces, labels=body.part_labels,
+                      camera_from_mesh=camera_from_world, cull_back_faces=cull)
+        images.append(renderer.read())
+    assert images[0].depth_m.any()
+    assert np.array_equal(images[0].depth_m, images[1].depth_m)
+    assert np.array_equal(images[0].labels, images[1].labels)

@@ -54,7 +54,8 @@ void bind_mesh_renderer(nb::module_& m) {
         .def("clear", &MeshRenderer::clear)
         .def("draw",
              [](MeshRenderer& self, Vertices vertices, Triangles triangles,
-                std::optional<Labels> labels, Pose camera_from_mesh, int object_id) {
+                std::optional<Labels> labels, Pose camera_from_mesh, int object_id,
+                bool cull_back_faces) {
                  if (object_id < 0 || object_id > 255) {
                      throw std::invalid_argument("object_id: expected an id in [0, 255], got " +
                                                  std::to_string(object_id));
@@ -74,12 +75,14 @@ void bind_mesh_renderer(nb::module_& m) {
                  mesh.triangles = triangles.data();
                  mesh.triangle_count = static_cast<int>(triangles.shape(0));
                  mesh.vertex_labels = labels ? labels->data() : nullptr;
+                 mesh.cull_back_faces = cull_back_faces;
                  mutualmocap::Matrix4 pose;
                  for (int i = 0; i < 16; ++i) pose[i] = camera_from_mesh.data()[i];
                  nb::gil_scoped_release release;
                  self.draw(mesh, pose, static_cast<std::uint8_t>(object_id));
              },
-             "vertices"_a, "triangles"_a, "labels"_a.none(), "camera_from_mesh"_a, "object_id"_a)
+             "vertices"_a, "triangles"_a, "labels"_a.none(), "camera_from_mesh"_a, "object_id"_a,
+             "cull_back_faces"_a = false)
         .def("read",
              [](const MeshRenderer& self, DepthOut depth, ByteImageOut labels, ByteImageOut ids) {
                  check_image("depth", depth, self.intrinsics());

@@ -144,17 +144,18 @@ void MeshRenderer::draw(const MeshView& mesh, const Matrix4& camera_from_mesh,
         const int oa = outside[tri[0]], ob = outside[tri[1]], oc = outside[tri[2]];
         if ((oa & ob & oc) != 0) continue;  // all beyond one plane
         if ((oa | ob | oc) == 0) {
-            draw_triangle(screen_[tri[0]], screen_[tri[1]], screen_[tri[2]], object_id);
+            draw_triangle(screen_[tri[0]], screen_[tri[1]], screen_[tri[2]], object_id, mesh.cull_back_faces);
         } else {
             const ClipVertex corners[3] = {points[tri[0]], points[tri[1]], points[tri[2]]};
-            clip_and_draw(corners, object_id);
+            clip_and_draw(corners, object_id, mesh.cull_back_faces);
         }
     }
 }
 
 // Sutherland–Hodgman against the five planes, then a fan of triangles. A vertex made on an edge
 // takes the label of the edge's nearer end.
-void MeshRenderer::clip_and_draw(const ClipVertex (&triangle)[3], std::uint8_t object_id) {
+void MeshRenderer::clip_and_draw(const ClipVertex (&triangle)[3], std::uint8_t object_id,
+                                 bool cull_back_faces) {
     const Planes planes(camera_, kNearM, kGuardBandPx);
     ClipVertex polygon[8], next[8];
     int count = 3;
@@ -181,7 +182,8 @@ void MeshRenderer::clip_and_draw(const ClipVertex (&triangle)[3], std::uint8_t o
         std::copy(next, next + count, polygon);
     }
     for (int i = 1; i + 1 < count; ++i) {
-        draw_triangle(project(polygon[0]), project(polygon[i]), project(polygon[i + 1]), object_id);
+        draw_triangle(project(polygon[0]), project(polygon[i]), project(polygon[i + 1]), object_id,
+                      cull_back_faces);
     }
 }
 
@@ -196,10 +198,12 @@ MeshRenderer::ScreenVertex MeshRenderer::project(const ClipVertex& v) const {
 // Rasterises one triangle in front of the camera and inside the guard band: pixel centres,
 // top-left rule on positions snapped to 1/256 pixel, perspective-correct depth.
 void MeshRenderer::draw_triangle(const ScreenVertex& a, const ScreenVertex& b,
-                                 const ScreenVertex& c, std::uint8_t object_id) {
+                                 const ScreenVertex& c, std::uint8_t object_id, bool cull_back_faces) {
     const ScreenVertex* v[3] = {&a, &b, &c};
     std::int64_t area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
-    if (area == 0) return;
+    // Counter-clockwise seen from outside and facing the camera (OpenCV axes: y down) gives a
+    // negative area in the image, so a positive one faces away.
+    if (area == 0 || (cull_back_faces && area > 0)) return;
     if (area < 0) {  // both windings are drawn; the z-buffer keeps the visible side
         std::swap(v[1], v[2]);
         area = -area;

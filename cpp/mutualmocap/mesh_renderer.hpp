@@ -19,6 +19,10 @@ struct MeshView {
     const std::int32_t* triangles = nullptr;
     int triangle_count = 0;
     const std::uint8_t* vertex_labels = nullptr;
+    // A closed mesh whose triangles wind counter-clockwise seen from outside (the OBJ
+    // convention): triangles facing away from the camera are skipped, which the z-buffer would
+    // hide anyway (not for a room seen from inside, nor for open meshes).
+    bool cull_back_faces = false;
 };
 
 class MeshRenderer {
@@ -60,8 +64,8 @@ private:
     };
     ScreenVertex project(const ClipVertex& v) const;
     void draw_triangle(const ScreenVertex& a, const ScreenVertex& b, const ScreenVertex& c,
-                       std::uint8_t object_id);
-    void clip_and_draw(const ClipVertex (&triangle)[3], std::uint8_t object_id);
+                       std::uint8_t object_id, bool cull_back_faces);
+    void clip_and_draw(const ClipVertex (&triangle)[3], std::uint8_t object_id, bool cull_back_faces);
 
     Intrinsics camera_;
     std::vector<float> depth_;  // +inf = nothing

@@ -60,7 +60,7 @@ class MeshRenderer:
         self._core.clear()
 
     def draw(self, vertices, triangles, *, labels=None, camera_from_mesh=None,
-             object_id: int = 1) -> None:
+             object_id: int = 1, cull_back_faces: bool = False) -> None:
         """Draws a mesh into the image, z-buffered against what is there.
 
         vertices: (N, 3) metres in the mesh's frame (converted to float32).
@@ -68,6 +68,9 @@ class MeshRenderer:
         labels: (N,) uint8 body-part label per vertex, or None (0).
         camera_from_mesh: 4×4 rigid, the mesh's frame in the camera (OpenCV axes); None: identity.
         object_id: 0-255 written to the pixels the mesh wins.
+        cull_back_faces: the mesh is closed and its triangles wind counter-clockwise seen from
+            outside (bodies): skip those facing away, which would be hidden anyway. Not for a
+            room seen from inside or an open mesh.
         """
         vertices = _array(vertices, "vertices", np.float32, 2, 3)
         triangles = _array(triangles, "triangles", np.int32, 2, 3)
@@ -76,7 +79,8 @@ class MeshRenderer:
         pose = np.eye(4) if camera_from_mesh is None else validate_rigid(camera_from_mesh, "camera_from_mesh")
         if isinstance(object_id, bool) or not isinstance(object_id, (int, np.integer)):
             raise TypeError(f"object_id: expected an int in [0, 255], got {type(object_id).__name__}")
-        self._core.draw(vertices, triangles, labels, np.ascontiguousarray(pose, np.float64), int(object_id))
+        self._core.draw(vertices, triangles, labels, np.ascontiguousarray(pose, np.float64), int(object_id),
+                        bool(cull_back_faces))
 
     def read(self) -> RenderedFrame:
         """The image drawn so far, as new arrays."""

@@ -201,8 +201,8 @@ def write_scenario(scenario: Scenario, out_dir: str | Path, *, seed: int = 0,
                     if performer.person_id == node.wearer:
                         continue
                     renderer.draw(performer.body.pose(performer.motion, frame), performer.body.faces,
-                                  labels=performer.body.part_labels,
-                                  camera_from_mesh=camera_from_world, object_id=performer.person_id)
+                                  labels=performer.body.part_labels, camera_from_mesh=camera_from_world,
+                                  object_id=performer.person_id, cull_back_faces=True)
                 image = renderer.read()
                 rng = np.random.default_rng((seed, node_index, frame))
                 depth = model.apply(image.depth_m, K, rng)
