@@ -218,7 +218,9 @@ void MeshRenderer::draw_triangle(const ScreenVertex& a, const ScreenVertex& b,
     const std::int64_t bias0 = edge_bias(p[1], p[2]);
     const std::int64_t bias1 = edge_bias(p[2], p[0]);
     const std::int64_t bias2 = edge_bias(p[0], p[1]);
-    const double area_d = static_cast<double>(area);
+    const float area_f = static_cast<float>(area);
+    const float inv_z0 = static_cast<float>(v[0]->inv_z), inv_z1 = static_cast<float>(v[1]->inv_z),
+                inv_z2 = static_cast<float>(v[2]->inv_z);
     // Edge functions step by a constant per pixel: E_ij(x + 1) = E_ij(x) − 256 (y_j − y_i).
     // (a multiplication: shifting a negative value left is undefined in C++17)
     constexpr std::int64_t kPixel = std::int64_t{1} << kSubpixelBits;
@@ -236,9 +238,10 @@ void MeshRenderer::draw_triangle(const ScreenVertex& a, const ScreenVertex& b,
             w1 += step1;
             w2 += step2;
             if (w0 + bias0 < 0 || w1 + bias1 < 0 || w2 + bias2 < 0) continue;
-            const double q = static_cast<double>(w0) * v[0]->inv_z + static_cast<double>(w1) * v[1]->inv_z +
-                             static_cast<double>(w2) * v[2]->inv_z;
-            const float z = static_cast<float>(area_d / q);
+            // In float: the weights' relative rounding (2^-24) moves z by far less than a micrometre.
+            const float q = static_cast<float>(w0) * inv_z0 + static_cast<float>(w1) * inv_z1 +
+                            static_cast<float>(w2) * inv_z2;
+            const float z = area_f / q;
             const std::size_t pixel = static_cast<std::size_t>(y * camera_.width + x);
             if (!(z < depth_[pixel])) continue;
             depth_[pixel] = z;
