@@ -148,3 +148,28 @@ def test_makehuman_people_differ_and_match_their_motion():
     for p in scenario.performers:
         head = p.body.tracker_joints(p.motion, 0)[0]
         assert abs(head[1] - 0.93 * p.body.height_m) < 0.15  # the head joint near the top
+
+
+DATA = ASSETS.parents[1]
+
+
+@pytest.mark.skipif(not (DATA / "mocap" / "cmu").is_dir() or not (DATA / "headtraces").is_dir(),
+                    reason=f"mocap clips or head traces not found under {DATA} (shared data folder absent)")
+def test_mocap_clips_and_head_traces(tmp_path):
+    plain = build_scenario("face-to-face", seconds=0.5, seed=3, frame_rate_hz=20.0)
+    scenario = build_scenario("face-to-face", seconds=0.5, seed=3, frame_rate_hz=20.0,
+                              mocap=DATA / "mocap" / "cmu",
+                              head_traces=DATA / "headtraces" / "multiviewpoint360")
+    for person, node in zip(scenario.performers, scenario.nodes):
+        roots = person.motion.root_positions_m
+        assert np.ptp(roots[:, 0]) < 1e-9 and np.ptp(roots[:, 2]) < 1e-9  # played in place
+        # a CMU clip's skeleton, not the built-in one (same names, other bone lengths)
+        assert not np.allclose(person.motion.skeleton.offsets_m, plain.performers[0].motion.skeleton.offsets_m)
+        # the traces turn the headsets away from where the plain head would look
+        assert not np.allclose(node.world_from_camera_true[:, :3, :3],
+                               node.world_from_camera_true[:1, :3, :3])
+    assert scenario.parameters["mocap"].endswith("cmu")
+    with pytest.raises(FileNotFoundError, match="mocap: expected a folder"):
+        build_scenario("group", mocap=tmp_path / "nowhere")
+    with pytest.raises(FileNotFoundError, match=r"mocap: expected BVH clips"):
+        build_scenario("group", mocap=tmp_path)

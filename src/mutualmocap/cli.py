@@ -84,6 +84,12 @@ def _parser() -> argparse.ArgumentParser:
     synth.add_argument("scenario", help="paper-table1 | face-to-face | group")
     synth.add_argument("--out", type=Path, required=True, help="output folder for the recordings")
     synth.add_argument("--body-assets", type=Path, help="MakeHuman assets folder (default: file-free capsule bodies)")
+    synth.add_argument("--mocap", type=Path, help="folder of CMU BVH clips for the people's motion, played in place "
+                       "(default: built-in conversation motion)")
+    synth.add_argument("--head-traces", type=Path, help="folder of head-orientation traces (*_quaternion.txt) that "
+                       "disturb the headsets' orientation")
+    synth.add_argument("--head-trace-strength", type=float, default=0.3,
+                       help="fraction of the traces' deviation applied (default: %(default)s)")
     synth.add_argument("--sensor", default="xtion-pro-live", help="sensor profile with a noise model (default: %(default)s)")
     synth.add_argument("--seconds", type=float, default=10.0, help="duration (default: %(default)s)")
     synth.add_argument("--rate", type=float, help="frames per second (default: the sensor's)")
@@ -189,8 +195,9 @@ def _synth(args) -> int:
     if args.body_assets is not None and not args.body_assets.is_dir():
         raise FileNotFoundError(f"--body-assets: expected a MakeHuman assets folder, {args.body_assets} is not a folder")
     scenario = build_scenario(args.scenario, seconds=args.seconds, seed=args.seed, sensor=args.sensor,
-                              frame_rate_hz=args.rate, body_assets=args.body_assets, axis=args.axis,
-                              amplitude_deg=args.amplitude)
+                              frame_rate_hz=args.rate, body_assets=args.body_assets, mocap=args.mocap,
+                              head_traces=args.head_traces, head_trace_strength=args.head_trace_strength,
+                              axis=args.axis, amplitude_deg=args.amplitude)
     progress = _Progress(f"synth {args.scenario}")
     start = time.perf_counter()
     paths = write_scenario(scenario, args.out, seed=args.seed, progress=progress)

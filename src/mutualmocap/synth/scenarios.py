@@ -30,10 +30,11 @@ from typing import Callable
 import numpy as np
 
 from ..camera import Intrinsics, sensor_profile
-from ..geometry import camera_pose, invert_rigid
+from ..geometry import camera_pose, invert_rigid, rotation_y
 from .analytic import Box, Scene, room_scene
 from .capsule_body import CapsuleBody
-from .headset import believed_poses, camera_mount, world_from_hmd_from_motion
+from .headset import (apply_head_trace, believed_poses, camera_mount, load_head_trace,
+                      world_from_hmd_from_motion)
 from .mesh_renderer import STATIC_SCENE_ID, MeshRenderer
 from .motion import Motion
 from .procedural import conversation_motion
@@ -101,10 +102,21 @@ def table1_angles_rad(times_s: np.ndarray, amplitude_deg: float = 10.0) -> np.nd
 
 def build_scenario(name: str, *, seconds: float = 10.0, seed: int = 0, sensor: str = "xtion-pro-live",
                    frame_rate_hz: float | None = None, body_assets: str | Path | None = None,
-                   axis: str = "roll", amplitude_deg: float = 10.0) -> Scenario:
+                   mocap: str | Path | None = None, head_traces: str | Path | None = None,
+                   head_trace_strength: float = 0.3, axis: str = "roll",
+                   amplitude_deg: float = 10.0) -> Scenario:
     """The scenario ``name`` (see :data:`SCENARIOS`) over ``seconds``, at the sensor's frame rate
-    unless ``frame_rate_hz`` is given. ``body_assets``: a MakeHuman assets folder for real bodies
-    (else capsule bodies, no files needed). ``axis``/``amplitude_deg``: paper-table1 only."""
+    unless ``frame_rate_hz`` is given.
+
+    body_assets: a MakeHuman assets folder for real bodies (else capsule bodies, no files).
+    mocap: a folder of CMU BVH clips; each person plays one (drawn from the seed), looped, in
+        place (the root's horizontal travel removed) and turned to face the table, instead of
+        the built-in conversation motion.
+    head_traces: a folder of head-orientation traces (``*_quaternion.txt``, as in
+        ../shared/data/headtraces/multiviewpoint360/); each headset's orientation is disturbed
+        by one of them (``apply_head_trace``, mode "perturb", ``head_trace_strength``).
+    axis, amplitude_deg: paper-table1 only.
+    """
     if name not in SCENARIOS:
         raise ValueError(f"scenario: expected one of {', '.join(SCENARIOS)}, got {name!r}")
     seconds = float(seconds)
@@ -123,6 +135,15 @@ def build_scenario(name: str, *, seconds: float = 10.0, seed: int = 0, sensor: s
     times_s = np.arange(count) / rate
     timestamps = np.round(times_s * 1e9).astype(np.int64)
     make_body = _body_factory(body_assets, np.random.default_rng((seed, 1)))
+    clips = _load_clips(mocap, rate)
+    traces = _load_traces(head_traces)
+    pick = np.random.default_rng((seed, 2))
+
+    def motion_for(default: Motion, facing: float, position) -> Motion:
+        if not clips:
+            return default.frames(0, count)
+        clip = clips[int(pick.integers(len(clips)))]
+        return _in_place(clip, count, facing, position)
 
     if name == "paper-table1":
         distance = 2.5
@@ -130,7 +151,8 @@ def build_scenario(name: str, *, seconds: float = 10.0, seed: int = 0, sensor: s
         motion = conversation_motion(max(seconds, 1.0), frame_rate_hz=rate, seed=seed, height_m=height,
                                      facing_rad=math.pi, position_m=(0.0, 0.0, distance),
                                      behaviours=("weight_shift", "gesturing", "nodding"))
-        performers = [Performer(1, make_body(motion, height), motion.frames(0, count))]
+        motion = motion_for(motion, math.pi, (0.0, 0.0, distance))
+        performers = [Performer(1, make_body(motion, height), motion)]
         angles = table1_angles_rad(times_s, amplitude_deg)
         position = np.array([0.0, 1.2, 0.0])
         poses = np.stack([camera_pose(position, **{f"{axis}_rad": float(a)}) for a in angles])
@@ -150,12 +172,18 @@ def build_scenario(name: str, *, seconds: float = 10.0, seed: int = 0, sensor: s
             position = (radius * math.sin(heading), 0.0, -radius * math.cos(heading))
             facing = heading  # facing +Z when heading is 0: towards the centre
             height = float(rng.uniform(1.55, 1.90))
-            motion = conversation_motion(max(seconds, 1.0), frame_rate_hz=rate, seed=seed * 101 + k,
-                                         height_m=height, facing_rad=facing,
-                                         position_m=position).frames(0, count)
+            motion = motion_for(conversation_motion(max(seconds, 1.0), frame_rate_hz=rate,
+                                                    seed=seed * 101 + k, height_m=height,
+                                                    facing_rad=facing, position_m=position),
+                                facing, position)
             person = k + 1
             performers.append(Performer(person, make_body(motion, height), motion))
             world_from_hmd = world_from_hmd_from_motion(motion)
+            if traces:
+                trace = traces[int(pick.integers(len(traces)))]
+                start = int(pick.integers(0, max(1, trace.duration_ns - int(timestamps[-1]))))
+                world_from_hmd = apply_head_trace(world_from_hmd, trace, timestamps, mode="perturb",
+                                                  strength=head_trace_strength, start_ns=start)
             true = world_from_hmd @ mount
             believed = believed_poses(true, timestamps, seed=seed * 7919 + k)
             nodes.append(Node(f"headset{person}", sensor, profile.intrinsics, true, believed, wearer=person))
@@ -164,6 +192,8 @@ def build_scenario(name: str, *, seconds: float = 10.0, seed: int = 0, sensor: s
             Box([-0.4, 0.0, -0.35], [0.4, 0.74, 0.35], (140, 100, 60)),  # the table between them
         )
         parameters = {"users": users, "distance_m": distance}
+    parameters.update({"mocap": None if mocap is None else str(mocap),
+                       "head_traces": None if head_traces is None else str(head_traces)})
     return Scenario(name, rate, timestamps, performers, nodes, room, parameters)
 
 
@@ -240,3 +270,46 @@ def _body_factory(body_assets, rng: np.random.Generator):
         return load_makehuman(body_assets, shape=shape)
 
     return make
+
+
+def _load_clips(mocap, rate: float) -> list[Motion]:
+    """Every BVH clip in the folder ``mocap``, at ``rate`` (none if ``mocap`` is None)."""
+    if mocap is None:
+        return []
+    from .bvh import load_bvh  # file reading only here
+
+    folder = Path(mocap)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"mocap: expected a folder of BVH clips, {folder} is not a folder")
+    paths = sorted(folder.glob("*.bvh"))
+    if not paths:
+        raise FileNotFoundError(f"mocap: expected BVH clips (*.bvh) in {folder}, found none")
+    return [load_bvh(path, skip_reference_frame=True).resample(rate) for path in paths]
+
+
+def _load_traces(head_traces) -> list:
+    if head_traces is None:
+        return []
+    folder = Path(head_traces)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"head_traces: expected a folder of head traces, {folder} is not a folder")
+    paths = sorted(folder.glob("*_quaternion.txt"))
+    if not paths:
+        raise FileNotFoundError(f"head_traces: expected *_quaternion.txt traces in {folder}, found none")
+    return [load_head_trace(path) for path in paths]
+
+
+def _in_place(clip: Motion, count: int, facing_rad: float, position) -> Motion:
+    """``count`` frames of ``clip``, looped, with the root's horizontal travel removed, turned
+    about the vertical so that its first frame faces ``facing_rad`` (0 = +Z), and standing at
+    ``position`` (x, z; the clip's own height kept)."""
+    index = np.arange(count) % clip.frame_count
+    roots = clip.root_positions_m[index].copy()
+    rotations = clip.local_rotations[index].copy()
+    # the clip's first heading: the root's forward (+Z) axis on the floor
+    forward = clip.local_rotations[0, 0] @ np.array([0.0, 0.0, 1.0])
+    turn = rotation_y(facing_rad - math.atan2(forward[0], forward[2]))
+    rotations[:, 0] = turn @ rotations[:, 0]
+    roots[:, 0] = position[0]
+    roots[:, 2] = position[2]
+    return Motion(clip.skeleton, clip.frame_rate_hz, roots, rotations)
