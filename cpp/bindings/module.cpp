@@ -6,10 +6,12 @@ namespace nb = nanobind;
 void bind_depth_corrector(nb::module_& m);
 void bind_mesh_renderer(nb::module_& m);
 void bind_sensor_noise(nb::module_& m);
+void bind_skinning(nb::module_& m);
 
 NB_MODULE(_core, m) {
     m.doc() = "mutualmocap's C++ core (private: import the public names from mutualmocap)";
     bind_depth_corrector(m);
     bind_mesh_renderer(m);
     bind_sensor_noise(m);
+    bind_skinning(m);
 }

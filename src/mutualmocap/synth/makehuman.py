@@ -43,6 +43,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import _core
+
 from ..parts import PART_INDEX, PARTS
 from ..skeleton import JOINT_SOURCES, JOINTS
 from .motion import Motion, Skeleton
@@ -557,25 +559,15 @@ class BodyModel:
         parents = np.array(self.joint_parents)
         offsets = heads - np.where(parents[:, None] >= 0, heads[np.maximum(parents, 0)], 0.0)
         object.__setattr__(self, "_offsets", offsets)  # head - parent's head, (B, 3)
-        # Sparse skinning: vertices sorted by how many bones move them (most have one), so the
-        # k-th strongest bone of each vertex is a prefix of that order; per slot k the bone
-        # index and weight of the first n_k vertices.
+        # Sparse skinning for the core's kernel: per vertex its bones, strongest first (at most
+        # 7, 1 for most vertices), and their weights; unused slots weigh 0.
         weights = self.skin_weights
         count = (weights > 0).sum(axis=1)
-        order = np.argsort(-count, kind="stable")
-        inverse = np.empty_like(order)
-        inverse[order] = np.arange(len(order))
-        sorted_weights = weights[order]
-        strongest = np.argsort(-sorted_weights, axis=1, kind="stable")[:, :int(count.max())]
-        strength = np.take_along_axis(sorted_weights, strongest, axis=1)
-        slots = []
-        for k in range(strongest.shape[1]):
-            n = int(np.sum(strength[:, k] > 0))
-            slots.append((np.ascontiguousarray(strongest[:n, k]),
-                          np.ascontiguousarray(strength[:n, k, None], dtype=np.float32), n))
-        object.__setattr__(self, "_slots", tuple(slots))
-        object.__setattr__(self, "_order_inverse", inverse)
-        object.__setattr__(self, "_rest_sorted", np.ascontiguousarray(self.rest_vertices_m[order], dtype=np.float32))
+        dense = np.argsort(-weights, axis=1, kind="stable")[:, :int(count.max())]
+        object.__setattr__(self, "_skin_bones", np.ascontiguousarray(dense, dtype=np.int32))
+        object.__setattr__(self, "_skin_weights", np.ascontiguousarray(
+            np.take_along_axis(weights, dense, axis=1), dtype=np.float32))
+        object.__setattr__(self, "_rest32", np.ascontiguousarray(self.rest_vertices_m, dtype=np.float32))
 
     # ------------------------------------------------------------------ simple properties
 
@@ -736,17 +728,12 @@ class BodyModel:
         """(V, 3) float32 vertices in the world, metres: linear blend skinning,
         v' = Σ_b w_vb M_b [v; 1] with :meth:`skinning_matrices`. The weights are sparse (at most
         7 bones a vertex, 1 for most), so the blended 3×4 matrices are summed over each
-        vertex's own bones only: about 1 ms a frame for the 13,380 vertices (docs/body.md)."""
+        vertex's own bones only, in the C++ core (``cpp/mutualmocap/skinning.cpp``)."""
         matrices = self.skinning_matrices(motion, frame, scale_root=scale_root, floor_m=floor_m)
-        rows = matrices.reshape(-1, 12).astype(np.float32)  # [r00 r01 r02 t0 r10 … t2] per bone
-        bones, weight, _ = self._slots[0]
-        blended = rows[bones] * weight
-        for bones, weight, n in self._slots[1:]:
-            blended[:n] += rows[bones] * weight
-        x = self._rest_sorted
-        posed = (blended[:, 0:9:4] * x[:, 0:1] + blended[:, 1:10:4] * x[:, 1:2]
-                 + blended[:, 2:11:4] * x[:, 2:3] + blended[:, 3:12:4])
-        return posed[self._order_inverse]
+        rows = np.ascontiguousarray(matrices.reshape(-1, 12), dtype=np.float32)  # [R | t] per bone
+        posed = np.empty((self.vertex_count, 3), np.float32)
+        _core.blend_skin(self._rest32, self._skin_bones, self._skin_weights, rows, posed)
+        return posed
 
     def tracker_joints(self, motion: Motion, frame: int, *, scale_root: bool = True,
                        floor_m: float | None = None) -> np.ndarray:
