@@ -565,3 +565,21 @@ def test_viewer_channels(good_file):
                          "world_from_camera_true", "people", "images"}
     assert meta["images"] == ["depth", "rgb", "labels", "object_ids"]
     assert len(meta["people"][0]["joints_in_world"]) == len(JOINTS)
+
+
+def test_joint_visibility_round_trip_and_errors(tmp_path):
+    K = mm.Intrinsics.from_fov(8, 6, 60.0)
+    path = tmp_path / "visible.mcap"
+    joints = {1: np.zeros((15, 3)), 2: np.ones((15, 3))}
+    seen = np.arange(15) % 2 == 0
+    with RecordingWriter(path, K) as writer:
+        depth = np.ones((6, 8), np.float32)
+        with pytest.raises(ValueError, match=r"joints_visible\[1\]: expected \(15,\) bool"):
+            writer.write(0, depth, np.eye(4), np.eye(4), joints, joints_visible={1: np.ones(14, bool)})
+        with pytest.raises(ValueError, match="joints_visible: expected people of joints_in_world"):
+            writer.write(0, depth, np.eye(4), np.eye(4), joints, joints_visible={3: seen})
+        writer.write(0, depth, np.eye(4), np.eye(4), joints, joints_visible={1: seen})
+        writer.write(1, depth, np.eye(4), np.eye(4), joints)
+    first, second = open_recording(path).frames()
+    assert set(first.joints_visible) == {1} and np.array_equal(first.joints_visible[1], seen)
+    assert second.joints_visible == {}

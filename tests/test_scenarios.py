@@ -63,6 +63,8 @@ def test_written_recordings_hold_what_the_cameras_saw(tmp_path):
         assert not (f.object_ids == 1).any()            # the wearer is not drawn in its own view
         assert (f.labels[partner] > 0).all()            # and every pixel of them has a part
         assert (f.depth_m[partner] > 0).mean() > 0.7    # the sensor keeps most of them
+        assert f.joints_visible[2].mean() > 0.5         # the partner's joints are mostly seen
+        assert not f.joints_visible[1].any()            # the wearer's own are not
     again = build_scenario("face-to-face", seconds=0.3, seed=5, frame_rate_hz=10.0)
     paths_again = write_scenario(again, tmp_path / "again", seed=5)
     second = list(open_recording(paths_again[0]).frames())

@@ -31,7 +31,7 @@ import re
 import struct
 import tempfile
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, BinaryIO, Iterator, Optional, Union
 
 import numpy as np
@@ -99,7 +99,11 @@ _FRAME_SCHEMA = {
                                     "items": {"type": "array", "minItems": 3, "maxItems": 3,
                                               "items": {"type": "number"}},
                                     "description": "metres, world frame, mutualmocap.skeleton."
-                                                   "JOINTS order"}}}},
+                                                   "JOINTS order"},
+                "visible": {"type": "array", "minItems": 15, "maxItems": 15,
+                            "items": {"type": "boolean"},
+                            "description": "optional: the joint projects into the image onto "
+                                           "its own person (not occluded, not outside)"}}}},
         "images": {"type": "array", "items": {"enum": [k for k, _, _ in _IMAGE_KINDS]},
                    "description": "the image channels that carry this frame"},
     },
@@ -472,7 +476,8 @@ class RecordingWriter:
     def write(self, timestamp_ns: int, depth_m: np.ndarray, world_from_camera,
               world_from_camera_true,
               joints_in_world: Mapping[Union[int, str], Any], *, rgb: Optional[np.ndarray] = None,
-              labels: Optional[np.ndarray] = None, object_ids: Optional[np.ndarray] = None) -> None:
+              labels: Optional[np.ndarray] = None, object_ids: Optional[np.ndarray] = None,
+              joints_visible: Optional[Mapping[Union[int, str], Any]] = None) -> None:
         """Appends one frame.
 
         Args:
@@ -485,6 +490,9 @@ class RecordingWriter:
                 ``mutualmocap.skeleton.JOINTS`` order; ids are ints or strings (kept as given).
             rgb: optional (H, W, 3) uint8. labels: optional (H, W) uint8 body-part labels
                 (``mutualmocap.parts``). object_ids: optional (H, W) uint8.
+            joints_visible: optional ``{person_id: (15,) bool}`` for people in
+                ``joints_in_world``: the joint is seen (projects onto its own person's pixels);
+                False marks it occluded or outside the image.
         """
         if self._file is None:
             raise ValueError(f"write: the recording {self.path!r} is already closed")
@@ -516,7 +524,18 @@ class RecordingWriter:
             if not np.isfinite(j).all():
                 raise ValueError(f"joints_in_world[{pid!r}]: expected finite positions in metres, "
                                  f"got non-finite values")
-            people.append({"id": pid, "joints_in_world": j.tolist()})
+            person = {"id": pid, "joints_in_world": j.tolist()}
+            if joints_visible is not None and pid in joints_visible:
+                visible = np.asarray(joints_visible[pid])
+                if visible.shape != (len(JOINTS),) or visible.dtype != np.bool_:
+                    raise ValueError(f"joints_visible[{pid!r}]: expected ({len(JOINTS)},) bool, got "
+                                     f"shape {visible.shape} dtype {visible.dtype}")
+                person["visible"] = visible.tolist()
+            people.append(person)
+        if joints_visible is not None:
+            unknown = [pid for pid in joints_visible if pid not in joints_in_world]
+            if unknown:
+                raise ValueError(f"joints_visible: expected people of joints_in_world, got {unknown!r}")
         h, w = self._shape
         images = {"depth": depth}
         for key, value, shape in (("rgb", rgb, (h, w, 3)), ("labels", labels, (h, w)),
@@ -579,6 +598,7 @@ class RecordedFrame:
     world_from_camera: np.ndarray          # (4, 4) float64, estimated
     world_from_camera_true: np.ndarray     # (4, 4) float64, true
     joints_in_world: dict                  # {person_id: (15, 3) float64 metres}
+    joints_visible: dict = field(default_factory=dict)  # {person_id: (15,) bool}, if written
     rgb: Optional[np.ndarray] = None       # (H, W, 3) uint8
     labels: Optional[np.ndarray] = None    # (H, W) uint8
     object_ids: Optional[np.ndarray] = None  # (H, W) uint8
@@ -664,12 +684,17 @@ class Recording:
                 raise ValueError(f"{key} image has {len(data)} bytes, expected {expected}")
             images[key] = np.frombuffer(data, dtype=dtype).reshape(shape).astype(
                 dtype.newbyteorder("="), copy=True)
-        joints = {}
+        joints, visible = {}, {}
         for person in meta["people"]:
             j = np.array(person["joints_in_world"], dtype=np.float64)
             if j.shape != (len(JOINTS), 3):
                 raise ValueError(f"person {person['id']!r} has joints of shape {j.shape}")
             joints[person["id"]] = j
+            if "visible" in person:
+                seen = np.array(person["visible"], dtype=bool)
+                if seen.shape != (len(JOINTS),):
+                    raise ValueError(f"person {person['id']!r} has {seen.size} visibility flags")
+                visible[person["id"]] = seen
         if "depth" not in images:
             raise ValueError(f"frame at {log_time} ns has no depth image")
 
@@ -683,6 +708,7 @@ class Recording:
             index=int(meta["frame_index"]), timestamp_ns=log_time, depth_m=images["depth"],
             world_from_camera=pose("world_from_camera"),
             world_from_camera_true=pose("world_from_camera_true"), joints_in_world=joints,
+            joints_visible=visible,
             rgb=images.get("rgb"), labels=images.get("labels"),
             object_ids=images.get("object_ids"))
 

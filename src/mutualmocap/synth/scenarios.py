@@ -5,7 +5,7 @@
   sequence of Table 1 — hold 1 s, +A in 1 s, hold 1 s, −2A in 2 s, hold 1 s, +A in 1 s, hold 3 s
   (A = 10° in the paper; 10 s in all).
 - ``face-to-face``: two headset users at a table, 1.5–2.5 m apart (drawn from the seed), both
-  talking, each headset's camera watching the other.
+  talking, each headset's camera watching the other, in a room with clutter along its walls.
 - ``group``: three or four users around the table, each camera watching the others.
 
 People are 1.55–1.90 m tall and, with MakeHuman bodies, of varied adult shapes, all drawn
@@ -191,6 +191,13 @@ def build_scenario(name: str, *, seconds: float = 10.0, seed: int = 0, sensor: s
             Box([-4.0, 0.0, -4.0], [4.0, 2.8, 4.0], (205, 200, 190), inside=True),
             Box([-0.4, 0.0, -0.35], [0.4, 0.74, 0.35], (140, 100, 60)),  # the table between them
         )
+        for _ in range(6):  # clutter along the walls: shelves, cabinets, boxes
+            size = rng.uniform([0.3, 0.3, 0.3], [1.2, 2.0, 0.8])
+            along = float(rng.uniform(-3.5, 3.5 - size[0]))
+            wall = int(rng.integers(4))
+            lo = ([along, 0.0, -4.0], [along, 0.0, 4.0 - size[2]], [-4.0, 0.0, along],
+                  [4.0 - size[0], 0.0, along])[wall]
+            room.add(Box(lo, np.array(lo) + size, tuple(int(c) for c in rng.integers(60, 230, 3))))
         parameters = {"users": users, "distance_m": distance}
     parameters.update({"mocap": None if mocap is None else str(mocap),
                        "head_traces": None if head_traces is None else str(head_traces)})
@@ -236,9 +243,11 @@ def write_scenario(scenario: Scenario, out_dir: str | Path, *, seed: int = 0,
                 image = renderer.read()
                 rng = np.random.default_rng((seed, node_index, frame))
                 depth = model.apply(image.depth_m, K, rng)
+                visible = {pid: _joints_seen(j, pid, camera_from_world, K, image.object_ids)
+                           for pid, j in joints.items()}
                 writer.write(int(scenario.timestamps_ns[frame]), depth,
                              node.world_from_camera_believed[frame], true_pose, joints,
-                             labels=image.labels, object_ids=image.object_ids)
+                             labels=image.labels, object_ids=image.object_ids, joints_visible=visible)
                 done += 1
                 if progress is not None:
                     progress(done, total)
@@ -313,3 +322,19 @@ def _in_place(clip: Motion, count: int, facing_rad: float, position) -> Motion:
     roots[:, 0] = position[0]
     roots[:, 2] = position[2]
     return Motion(clip.skeleton, clip.frame_rate_hz, roots, rotations)
+
+
+def _joints_seen(joints_in_world: np.ndarray, person_id: int, camera_from_world: np.ndarray,
+                 intrinsics: Intrinsics, object_ids: np.ndarray) -> np.ndarray:
+    """(15,) bool: the joint lies in front of the camera and projects onto a pixel of its own
+    person (a joint inside the body is seen when that body is what the camera sees there)."""
+    points = joints_in_world @ camera_from_world[:3, :3].T + camera_from_world[:3, 3]
+    seen = np.zeros(len(points), bool)
+    ahead = points[:, 2] > 0.05
+    if ahead.any():
+        uv = np.rint(intrinsics.project(points[ahead])).astype(int)
+        inside = (uv[:, 0] >= 0) & (uv[:, 0] < intrinsics.width) & (uv[:, 1] >= 0) & (uv[:, 1] < intrinsics.height)
+        hits = np.zeros(len(uv), bool)
+        hits[inside] = object_ids[uv[inside, 1], uv[inside, 0]] == person_id
+        seen[ahead] = hits
+    return seen
