@@ -443,3 +443,18 @@ def test_a_real_cmu_clip_poses_the_body(body, clip):
         _check_joints_inside(body, motion, frame)
     # floor_m puts the lowest vertex of frame 0 on the floor exactly
     assert body.pose(motion, 0, floor_m=0.0)[:, 1].min() == pytest.approx(0.0, abs=1e-5)
+
+
+@needs_assets
+def test_skirt_is_added_skinned_and_labelled():
+    plain = load_makehuman(ASSETS)
+    skirted = load_makehuman(ASSETS, shape=BodyShape(skirt=True))
+    assert skirted.vertex_count > plain.vertex_count and len(skirted.faces) > len(plain.faces)
+    assert (skirted.part_labels > 0).all()
+    extra = skirted.vertex_count - plain.vertex_count
+    assert extra > 500  # MakeHuman's skirt helper
+    rest = skirted.rest_vertices_m
+    assert abs(skirted.height_m - plain.height_m) < 0.01  # the skirt stays between head and soles
+    rig = skirted.rest_skeleton()
+    motion = Motion(rig, 30.0, rig.offsets_m[:1], np.tile(np.eye(3), (1, rig.joint_count, 1, 1)))
+    np.testing.assert_allclose(skirted.pose(motion, 0), rest, atol=1e-5)

@@ -117,6 +117,8 @@ class BodyShape:
     height_m: if given (1.5 … 1.95 m), the height slider is set to come closest to it and the
         body is then scaled uniformly about the floor point below its pelvis to exactly this
         height (soles to the top of the head); ``height`` is then ignored.
+    skirt: add MakeHuman's skirt helper (waist to above the knees) to the body, skinned and
+        labelled like the body parts it covers.
     clothing_m: every vertex moves this far along its normal (0 … 0.02 m), tapering to zero on
         the face and hands (by their skinning weight on Head/Neck1 and the hand bones).
     hair_m: the scalp moves up to this far along its normals (0 … 0.05 m), a smooth bump that
@@ -135,6 +137,7 @@ class BodyShape:
     height: float = 0.5
     ethnicity: tuple[float, float, float] = (1 / 3, 1 / 3, 1 / 3)
     clothing_m: float = 0.0
+    skirt: bool = False
     hair_m: float = 0.0
     absolute: bool = False
 
@@ -312,8 +315,8 @@ def _read_json(path: Path) -> dict:
     return data
 
 
-def _read_obj(path: Path) -> tuple[np.ndarray, list]:
-    """All vertices and the ``body`` group's faces (0-based base.obj indices, any arity)."""
+def _read_obj(path: Path, groups: tuple[str, ...] = ("body",)) -> tuple[np.ndarray, list]:
+    """All vertices and the faces of ``groups`` (1-based base.obj indices, any arity)."""
     vertices: list = []
     body_faces: list = []
     group = None
@@ -326,7 +329,7 @@ def _read_obj(path: Path) -> tuple[np.ndarray, list]:
                 vertices.append(parts[1:4])
             elif line.startswith("g "):
                 group = line.split(maxsplit=1)[1].strip() if len(line.split()) > 1 else ""
-            elif line.startswith("f ") and group == "body":
+            elif line.startswith("f ") and group in groups:
                 corners = [int(token.split("/")[0]) for token in line.split()[1:]]
                 if len(corners) < 3:
                     raise ValueError(f"{path}:{number}: expected a face of 3 or more corners")
@@ -338,18 +341,20 @@ def _read_obj(path: Path) -> tuple[np.ndarray, list]:
     return np.array(vertices, dtype=np.float64), body_faces
 
 
-def _load_assets(assets_dir) -> _Assets:
+def _load_assets(assets_dir, skirt: bool = False) -> _Assets:
+    """The parsed assets; ``skirt`` adds the ``helper-skirt`` geometry (a skirt from the waist to
+    above the knees, skinned by its own weights) to the body."""
     root = Path(assets_dir).expanduser()
     if not root.is_dir():
         raise ValueError(f"body_assets: expected a MakeHuman asset folder, {root} is not a directory")
     paths = [_require(root, relative) for relative in MAKEHUMAN_FILES]
     macro_path = root / MACRO_JSON
-    key = (str(root.resolve()),) + tuple(p.stat().st_mtime_ns for p in paths)
+    key = (str(root.resolve()), skirt) + tuple(p.stat().st_mtime_ns for p in paths)
     if key in _ASSET_CACHE:
         return _ASSET_CACHE[key]
     obj_path, groups_path, rig_path, weights_path = paths
 
-    all_vertices, polygons = _read_obj(obj_path)
+    all_vertices, polygons = _read_obj(obj_path, ("body", "helper-skirt") if skirt else ("body",))
     count = len(all_vertices)
     used = np.unique(np.concatenate([np.asarray(p) for p in polygons])) - 1
     if used.min() < 0 or used.max() >= count:
@@ -881,7 +886,7 @@ def load_makehuman(assets_dir, *, shape: BodyShape | None = None) -> BodyModel:
     shape = BodyShape() if shape is None else shape
     if not isinstance(shape, BodyShape):
         raise ValueError(f"shape: expected a BodyShape or None, got {type(shape).__name__}")
-    assets = _load_assets(assets_dir)
+    assets = _load_assets(assets_dir, skirt=shape.skirt)
     ids = assets.body_vertex_ids
 
     def build(current: BodyShape):

@@ -264,7 +264,8 @@ def _sensors_with_models() -> tuple[str, ...]:
 def _body_factory(body_assets, rng: np.random.Generator):
     """Bodies for the performers, ``make(motion, height_m)``: capsules on each motion's own
     skeleton, or MakeHuman bodies of that height and varied adult shapes (gender, age 25–60,
-    muscle, weight, a little clothing and hair) drawn from ``rng``, one per person."""
+    muscle, weight, a little clothing and hair, sometimes a skirt) drawn from ``rng``, one per
+    person."""
     if body_assets is None:
         return lambda motion, height_m: CapsuleBody(motion.skeleton)
     from .makehuman import BodyShape, load_makehuman
@@ -272,10 +273,12 @@ def _body_factory(body_assets, rng: np.random.Generator):
     load_makehuman(body_assets)  # a missing or bad folder fails here, before any shaping
 
     def make(motion, height_m):
-        shape = BodyShape(gender=float(rng.uniform()), age=float(rng.uniform(0.5, 0.7)),
+        gender = float(rng.uniform())
+        shape = BodyShape(gender=gender, age=float(rng.uniform(0.5, 0.7)),
                           muscle=float(rng.uniform(0.3, 0.7)), weight=float(rng.uniform(0.3, 0.7)),
                           height_m=height_m, clothing_m=float(rng.uniform(0.0, 0.012)),
-                          hair_m=float(rng.uniform(0.0, 0.03)))
+                          hair_m=float(rng.uniform(0.0, 0.03)),
+                          skirt=bool(gender < 0.5 and rng.uniform() < 0.4))
         return load_makehuman(body_assets, shape=shape)
 
     return make
