@@ -1,0 +1,360 @@
+#include "mutualmocap/body_forest.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+
+#include "mutualmocap/thread_pool.hpp"
+
+namespace mutualmocap {
+
+namespace {
+
+// SplitMix64: the forest's random numbers, the same on every platform for a seed.
+struct Random {
+    std::uint64_t state;
+    std::uint64_t next() {
+        std::uint64_t z = (state += 0x9e3779b97f4a7c15ULL);
+        z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+        z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+        return z ^ (z >> 31);
+    }
+    double uniform() { return static_cast<double>(next() >> 11) * (1.0 / 9007199254740992.0); }
+    std::uint64_t below(std::uint64_t n) { return next() % n; }
+};
+
+Random random_for(std::uint64_t seed, std::uint64_t a, std::uint64_t b) {
+    Random r{seed ^ (a * 0x100000001b3ULL) ^ (b * 0xc6a4a7935bd1e995ULL)};
+    r.next();
+    return r;
+}
+
+// The depth a probe reads: the pixel's depth where it is on the body (mask, or depth > 0 when
+// there is no mask), the background constant elsewhere, off the image included.
+inline float probe(const float* depth, const std::uint8_t* mask, int w, int h, float px, float py) {
+    const int x = static_cast<int>(std::floor(px + 0.5f));
+    const int y = static_cast<int>(std::floor(py + 0.5f));
+    if (x < 0 || y < 0 || x >= w || y >= h) return kForestBackgroundM;
+    const std::size_t p = static_cast<std::size_t>(y) * w + x;
+    const float d = depth[p];
+    const bool on_body = mask != nullptr ? mask[p] != 0 : d > 0.0f;
+    return on_body && d > 0.0f ? d : kForestBackgroundM;
+}
+
+inline float feature(const float* depth, const std::uint8_t* mask, int w, int h, int x, int y,
+                     float d, const float u[2], const float v[2]) {
+    const float inv = 1.0f / d;
+    return probe(depth, mask, w, h, x + u[0] * inv, y + u[1] * inv) -
+           probe(depth, mask, w, h, x + v[0] * inv, y + v[1] * inv);
+}
+
+double entropy(const std::vector<double>& histogram, double total) {
+    if (total <= 0.0) return 0.0;
+    double h = 0.0;
+    for (const double count : histogram) {
+        if (count > 0.0) {
+            const double p = count / total;
+            h -= p * std::log2(p);
+        }
+    }
+    return h;
+}
+
+struct Sample {
+    std::int32_t image;
+    std::int32_t x, y;
+    float depth;
+    std::uint8_t label;
+};
+
+struct Split {
+    double gain = -1.0;
+    float u[2] = {0, 0}, v[2] = {0, 0};
+    float threshold = 0.0f;
+};
+
+// CRC-32 (IEEE 802.3, reflected polynomial 0xEDB88320), for the model file's checksum.
+struct CrcTable {
+    std::uint32_t entry[256];
+    CrcTable() {
+        for (std::uint32_t i = 0; i < 256; ++i) {
+            std::uint32_t c = i;
+            for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
+            entry[i] = c;
+        }
+    }
+};
+
+std::uint32_t crc32(const std::uint8_t* data, std::size_t size) {
+    static const CrcTable table;  // initialised once, thread-safely
+    std::uint32_t c = 0xFFFFFFFFu;
+    for (std::size_t i = 0; i < size; ++i) c = table.entry[(c ^ data[i]) & 0xFF] ^ (c >> 8);
+    return c ^ 0xFFFFFFFFu;
+}
+
+constexpr char kMagic[8] = {'M', 'M', 'F', 'O', 'R', 'E', 'S', 'T'};
+constexpr std::uint32_t kVersion = 1;
+
+template <typename T>
+void put(std::vector<std::uint8_t>& out, const T& value) {
+    const auto* bytes = reinterpret_cast<const std::uint8_t*>(&value);
+    out.insert(out.end(), bytes, bytes + sizeof(T));
+}
+
+template <typename T>
+T get(const std::uint8_t* data, std::size_t& at) {
+    T value;
+    std::memcpy(&value, data + at, sizeof(T));
+    at += sizeof(T);
+    return value;
+}
+
+}  // namespace
+
+float forest_feature(const float* depth, int width, int height, int x, int y, const float u[2],
+                     const float v[2]) {
+    const float d = depth[static_cast<std::size_t>(y) * width + x];
+    if (!(d > 0.0f)) return 0.0f;
+    return feature(depth, nullptr, width, height, x, y, d, u, v);
+}
+
+BodyPartForest BodyPartForest::train(const std::vector<LabelledImage>& images, int classes,
+                                     int pixels_per_image, const ForestParams& params) {
+    if (classes < 2 || classes > 255) throw std::invalid_argument("classes: expected 2..255");
+    if (pixels_per_image < 1) throw std::invalid_argument("pixels_per_image: expected at least 1");
+    if (params.trees < 1 || params.max_depth < 1 || params.candidate_features < 1 ||
+        params.candidate_thresholds < 1 || params.min_samples < 1 || !(params.max_offset_px_m > 0.0f) ||
+        params.threads < 1 || params.threads > 64) {
+        throw std::invalid_argument("params: expected positive counts, an offset range > 0 and 1..64 threads");
+    }
+    // The training pixels: up to pixels_per_image body pixels of each image.
+    std::vector<Sample> samples;
+    for (std::size_t i = 0; i < images.size(); ++i) {
+        const LabelledImage& im = images[i];
+        if (im.depth == nullptr || im.labels == nullptr || im.width < 1 || im.height < 1) {
+            throw std::invalid_argument("images: expected depth and labels of a positive size, image " +
+                                        std::to_string(i));
+        }
+        std::vector<std::int32_t> body;
+        for (int p = 0; p < im.width * im.height; ++p) {
+            if (im.labels[p] >= classes) {
+                throw std::invalid_argument("labels: expected labels below classes (" + std::to_string(classes) +
+                                            "), image " + std::to_string(i));
+            }
+            if (im.labels[p] > 0 && im.depth[p] > 0.0f && std::isfinite(im.depth[p])) body.push_back(p);
+        }
+        Random r = random_for(params.seed, 0x5a, i);
+        const std::size_t keep = std::min<std::size_t>(body.size(), static_cast<std::size_t>(pixels_per_image));
+        for (std::size_t k = 0; k < keep; ++k) {  // a partial Fisher–Yates shuffle
+            std::swap(body[k], body[k + r.below(body.size() - k)]);
+            const int p = body[k];
+            samples.push_back({static_cast<std::int32_t>(i), p % im.width, p / im.width, im.depth[p], im.labels[p]});
+        }
+    }
+    if (samples.empty()) throw std::invalid_argument("images: expected body pixels (labels > 0 with depth), found none");
+
+    BodyPartForest forest;
+    forest.classes_ = classes;
+    ThreadPool pool(params.threads);
+    auto value_of = [&](const Sample& s, const float u[2], const float v[2]) {
+        const LabelledImage& im = images[static_cast<std::size_t>(s.image)];
+        return feature(im.depth, im.labels, im.width, im.height, s.x, s.y, s.depth, u, v);
+    };
+    std::vector<std::int32_t> order(samples.size());
+    for (int tree = 0; tree < params.trees; ++tree) {
+        for (std::size_t k = 0; k < order.size(); ++k) order[k] = static_cast<std::int32_t>(k);
+        struct Pending { std::int32_t node; std::size_t begin, end; int depth; };
+        std::vector<Pending> stack;
+        const std::int32_t root = static_cast<std::int32_t>(forest.nodes_.size());
+        forest.nodes_.push_back({});
+        forest.roots_.push_back(root);
+        stack.push_back({root, 0, order.size(), 0});
+        std::vector<Split> best(static_cast<std::size_t>(params.candidate_features));
+        while (!stack.empty()) {
+            const Pending job = stack.back();
+            stack.pop_back();
+            const std::size_t count = job.end - job.begin;
+            std::vector<double> histogram(static_cast<std::size_t>(classes), 0.0);
+            for (std::size_t k = job.begin; k < job.end; ++k) histogram[samples[order[k]].label] += 1.0;
+            const double parent_entropy = entropy(histogram, static_cast<double>(count));
+            auto make_leaf = [&] {
+                Node& node = forest.nodes_[static_cast<std::size_t>(job.node)];
+                const std::int32_t leaf = static_cast<std::int32_t>(forest.distributions_.size() / classes);
+                node.left = node.right = -leaf - 1;
+                for (int c = 0; c < classes; ++c) {
+                    forest.distributions_.push_back(static_cast<float>(histogram[c] / count));
+                }
+            };
+            if (job.depth >= params.max_depth || static_cast<int>(count) < params.min_samples ||
+                parent_entropy == 0.0) {
+                make_leaf();
+                continue;
+            }
+            // Candidate splits, each drawn from the node's own random stream (deterministic for
+            // any thread count), evaluated in parallel.
+            pool.run(params.candidate_features, [&](int candidate) {
+                Random r = random_for(params.seed ^ (static_cast<std::uint64_t>(tree) << 40),
+                                      static_cast<std::uint64_t>(job.node) + 1, static_cast<std::uint64_t>(candidate));
+                Split split;
+                for (int k = 0; k < 2; ++k) {
+                    split.u[k] = static_cast<float>((2.0 * r.uniform() - 1.0) * params.max_offset_px_m);
+                    split.v[k] = static_cast<float>((2.0 * r.uniform() - 1.0) * params.max_offset_px_m);
+                }
+                std::vector<float> values(count);
+                for (std::size_t k = 0; k < count; ++k) values[k] = value_of(samples[order[job.begin + k]], split.u, split.v);
+                std::vector<double> left(static_cast<std::size_t>(classes));
+                for (int t = 0; t < params.candidate_thresholds; ++t) {
+                    const float threshold = values[r.below(count)];
+                    std::fill(left.begin(), left.end(), 0.0);
+                    double left_count = 0.0;
+                    for (std::size_t k = 0; k < count; ++k) {
+                        if (values[k] < threshold) {
+                            left[samples[order[job.begin + k]].label] += 1.0;
+                            left_count += 1.0;
+                        }
+                    }
+                    const double right_count = static_cast<double>(count) - left_count;
+                    if (left_count == 0.0 || right_count == 0.0) continue;
+                    std::vector<double> right(histogram);
+                    for (int c = 0; c < classes; ++c) right[c] -= left[c];
+                    const double gain = parent_entropy - (left_count * entropy(left, left_count) +
+                                                          right_count * entropy(right, right_count)) / count;
+                    if (gain > split.gain) {
+                        split.gain = gain;
+                        split.threshold = threshold;
+                    }
+                }
+                best[static_cast<std::size_t>(candidate)] = split;
+            });
+            std::size_t winner = 0;  // ties: the lowest candidate
+            for (std::size_t c = 1; c < best.size(); ++c) {
+                if (best[c].gain > best[winner].gain) winner = c;
+            }
+            const Split split = best[winner];
+            if (!(split.gain > 0.0)) {
+                make_leaf();
+                continue;
+            }
+            auto middle = std::stable_partition(order.begin() + static_cast<std::ptrdiff_t>(job.begin),
+                                                order.begin() + static_cast<std::ptrdiff_t>(job.end),
+                                                [&](std::int32_t k) { return value_of(samples[k], split.u, split.v) < split.threshold; });
+            const std::size_t cut = static_cast<std::size_t>(middle - order.begin());
+            const std::int32_t left = static_cast<std::int32_t>(forest.nodes_.size());
+            forest.nodes_.push_back({});
+            forest.nodes_.push_back({});
+            Node& node = forest.nodes_[static_cast<std::size_t>(job.node)];
+            std::copy(split.u, split.u + 2, node.u);
+            std::copy(split.v, split.v + 2, node.v);
+            node.threshold = split.threshold;
+            node.left = left;
+            node.right = left + 1;
+            stack.push_back({left + 1, cut, job.end, job.depth + 1});
+            stack.push_back({left, job.begin, cut, job.depth + 1});
+        }
+    }
+    return forest;
+}
+
+void BodyPartForest::classify(const float* depth, const std::uint8_t* mask, int width, int height,
+                              float* probabilities) const {
+    const float share = 1.0f / static_cast<float>(roots_.size());
+    for (int y = 0; y < height; ++y) {
+        for (int x = 0; x < width; ++x) {
+            const std::size_t p = static_cast<std::size_t>(y) * width + x;
+            float* out = probabilities + p * classes_;
+            std::fill(out, out + classes_, 0.0f);
+            const float d = depth[p];
+            const bool on_body = mask != nullptr ? mask[p] != 0 : d > 0.0f;
+            if (!on_body || !(d > 0.0f)) continue;
+            for (const std::int32_t root : roots_) {
+                std::int32_t at = root;
+                while (nodes_[static_cast<std::size_t>(at)].left >= 0) {
+                    const Node& node = nodes_[static_cast<std::size_t>(at)];
+                    at = feature(depth, mask, width, height, x, y, d, node.u, node.v) < node.threshold ? node.left
+                                                                                                       : node.right;
+                }
+                const float* leaf = distributions_.data() +
+                                    static_cast<std::size_t>(-nodes_[static_cast<std::size_t>(at)].left - 1) * classes_;
+                for (int c = 0; c < classes_; ++c) out[c] += share * leaf[c];
+            }
+        }
+    }
+}
+
+std::vector<std::uint8_t> BodyPartForest::serialize() const {
+    std::vector<std::uint8_t> out(kMagic, kMagic + 8);
+    put(out, kVersion);
+    put(out, static_cast<std::uint32_t>(classes_));
+    put(out, static_cast<std::uint32_t>(roots_.size()));
+    put(out, static_cast<std::uint32_t>(nodes_.size()));
+    put(out, static_cast<std::uint32_t>(distributions_.size() / std::max(classes_, 1)));
+    for (const std::int32_t r : roots_) put(out, r);
+    for (const Node& n : nodes_) {
+        put(out, n.u[0]); put(out, n.u[1]); put(out, n.v[0]); put(out, n.v[1]);
+        put(out, n.threshold); put(out, n.left); put(out, n.right);
+    }
+    for (const float p : distributions_) put(out, p);
+    put(out, crc32(out.data(), out.size()));
+    return out;
+}
+
+BodyPartForest BodyPartForest::deserialize(const std::uint8_t* data, std::size_t size,
+                                           const std::string& source) {
+    auto fail = [&](const std::string& what) {
+        throw std::invalid_argument(source + ": not a body-part forest model of version " +
+                                    std::to_string(kVersion) + ": " + what);
+    };
+    const std::size_t header = 8 + 5 * 4;
+    if (size < header + 4) fail("the file is too short (" + std::to_string(size) + " bytes)");
+    if (std::memcmp(data, kMagic, 8) != 0) fail("it does not start with MMFOREST");
+    std::size_t at = 8;
+    const auto version = get<std::uint32_t>(data, at);
+    if (version != kVersion) fail("it is version " + std::to_string(version));
+    const auto classes = get<std::uint32_t>(data, at);
+    const auto trees = get<std::uint32_t>(data, at);
+    const auto nodes = get<std::uint32_t>(data, at);
+    const auto leaves = get<std::uint32_t>(data, at);
+    const std::uint64_t expected = header + 4ull * trees + 28ull * nodes + 4ull * leaves * classes + 4;
+    if (classes < 2 || classes > 255 || trees == 0 || nodes == 0) fail("its counts are inconsistent");
+    if (expected != size) {
+        fail("it holds " + std::to_string(size) + " bytes, its header says " + std::to_string(expected) +
+             " (truncated or damaged)");
+    }
+    std::uint32_t stored;
+    std::memcpy(&stored, data + size - 4, 4);
+    if (crc32(data, size - 4) != stored) fail("its checksum does not match (damaged)");
+    BodyPartForest forest;
+    forest.classes_ = static_cast<int>(classes);
+    for (std::uint32_t t = 0; t < trees; ++t) forest.roots_.push_back(get<std::int32_t>(data, at));
+    forest.nodes_.resize(nodes);
+    for (Node& n : forest.nodes_) {
+        n.u[0] = get<float>(data, at); n.u[1] = get<float>(data, at);
+        n.v[0] = get<float>(data, at); n.v[1] = get<float>(data, at);
+        n.threshold = get<float>(data, at);
+        n.left = get<std::int32_t>(data, at);
+        n.right = get<std::int32_t>(data, at);
+    }
+    forest.distributions_.resize(static_cast<std::size_t>(leaves) * classes);
+    for (float& p : forest.distributions_) p = get<float>(data, at);
+    for (const std::int32_t r : forest.roots_) {
+        if (r < 0 || static_cast<std::uint32_t>(r) >= nodes) fail("a tree's root is out of range");
+    }
+    for (std::uint32_t i = 0; i < nodes; ++i) {
+        const Node& n = forest.nodes_[i];
+        if (n.left >= 0) {
+            // children come after their parent (as training writes them): no cycles possible
+            if (static_cast<std::uint32_t>(n.left) >= nodes || n.right < 0 || static_cast<std::uint32_t>(n.right) >= nodes ||
+                static_cast<std::uint32_t>(n.left) <= i || static_cast<std::uint32_t>(n.right) <= i) {
+                fail("a node's children are out of range");
+            }
+        } else if (static_cast<std::uint32_t>(-static_cast<std::int64_t>(n.left) - 1) >= leaves) {
+            fail("a leaf is out of range");
+        }
+    }
+    return forest;
+}
+
+}  // namespace mutualmocap

@@ -1,0 +1,130 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdint>
+#include <random>
+#include <stdexcept>
+#include <vector>
+
+#include "mutualmocap/body_forest.hpp"
+
+using mutualmocap::BodyPartForest;
+using mutualmocap::ForestParams;
+using mutualmocap::LabelledImage;
+
+namespace {
+
+// A toy body: a 20 x 30 px block at depth z, labelled 1 on its left half and 2 on its right
+// half, in a 64 x 48 image (the rest: no depth, label 0).
+struct Toy {
+    std::vector<float> depth;
+    std::vector<std::uint8_t> labels;
+    int w = 64, h = 48;
+    Toy(float z, int x0, int y0) : depth(64 * 48, 0.0f), labels(64 * 48, 0) {
+        for (int y = y0; y < y0 + 30; ++y) {
+            for (int x = x0; x < x0 + 20; ++x) {
+                depth[y * w + x] = z;
+                labels[y * w + x] = x < x0 + 10 ? 1 : 2;
+            }
+        }
+    }
+    LabelledImage image() const { return {depth.data(), labels.data(), w, h}; }
+};
+
+}  // namespace
+
+TEST(BodyForest, LearnsAToyLabellingExactly) {
+    std::vector<Toy> toys;
+    for (int k = 0; k < 6; ++k) toys.emplace_back(2.0f, 5 + 6 * k, 4 + k);
+    std::vector<LabelledImage> images;
+    for (const Toy& t : toys) images.push_back(t.image());
+    ForestParams params;
+    params.trees = 2;
+    params.max_depth = 12;
+    params.candidate_features = 60;
+    params.max_offset_px_m = 40.0f;
+    params.threads = 2;
+    const BodyPartForest forest = BodyPartForest::train(images, 3, 400, params);
+    const Toy test(2.0f, 20, 10);  // a position not seen in training
+    std::vector<float> probabilities(static_cast<std::size_t>(test.w) * test.h * 3);
+    forest.classify(test.depth.data(), nullptr, test.w, test.h, probabilities.data());
+    int wrong = 0, total = 0;
+    for (int p = 0; p < test.w * test.h; ++p) {
+        if (test.labels[p] == 0) continue;
+        ++total;
+        const float* q = probabilities.data() + 3 * p;
+        const int predicted = q[1] > q[2] ? 1 : 2;
+        wrong += predicted != test.labels[p];
+    }
+    EXPECT_EQ(wrong, 0) << "of " << total;
+}
+
+TEST(BodyForest, FeaturesAreDepthInvariant) {
+    // A body with two depths (1.0 m left, 1.2 m right), and the same body 1 m farther: twice as
+    // far at the probed pixel, so half as large in the image. Offsets divided by the pixel's
+    // depth land on the same surface points, and depth differences on the body are kept.
+    std::vector<float> near(64 * 48, 0.0f), far(64 * 48, 0.0f);
+    for (int y = 8; y < 38; ++y) {
+        for (int x = 12; x < 32; ++x) near[y * 64 + x] = x < 22 ? 1.0f : 1.2f;
+    }
+    for (int y = 0; y < 48; ++y) {
+        for (int x = 0; x < 64; ++x) {
+            const int sx = 2 * (x - 22) + 12, sy = 2 * (y - 16) + 8;  // far pixel -> near pixel
+            if (sx >= 0 && sy >= 0 && sx < 64 && sy < 48 && near[sy * 64 + sx] > 0) {
+                far[y * 64 + x] = near[sy * 64 + sx] + 1.0f;
+            }
+        }
+    }
+    const float u[2] = {12.0f, 0.0f}, v[2] = {0.0f, 0.0f};  // pixel-metres
+    const float a = mutualmocap::forest_feature(near.data(), 64, 48, 16, 20, u, v);  // (16, 20) near
+    const float b = mutualmocap::forest_feature(far.data(), 64, 48, 24, 22, u, v);   // the same point far
+    EXPECT_NEAR(a, 0.2f, 1e-6f);  // the right half is 20 cm farther
+    EXPECT_NEAR(a, b, 1e-6f);
+}
+
+TEST(BodyForest, SaveLoadRoundTripsAndDamageIsCaught) {
+    const Toy t(2.0f, 10, 10);
+    std::vector<LabelledImage> images = {t.image()};
+    ForestParams params;
+    params.trees = 1;
+    params.max_depth = 6;
+    params.candidate_features = 20;
+    const BodyPartForest forest = BodyPartForest::train(images, 3, 300, params);
+    const std::vector<std::uint8_t> bytes = forest.serialize();
+    const BodyPartForest back = BodyPartForest::deserialize(bytes.data(), bytes.size(), "model");
+    EXPECT_EQ(back.serialize(), bytes);
+    std::vector<std::uint8_t> damaged(bytes);
+    damaged[damaged.size() / 2] ^= 0x40;
+    EXPECT_THROW(BodyPartForest::deserialize(damaged.data(), damaged.size(), "model"), std::invalid_argument);
+    EXPECT_THROW(BodyPartForest::deserialize(bytes.data(), bytes.size() - 7, "model"), std::invalid_argument);
+    std::vector<std::uint8_t> other(bytes);
+    other[8] = 9;  // version
+    try {
+        BodyPartForest::deserialize(other.data(), other.size(), "model.bin");
+        FAIL() << "no throw";
+    } catch (const std::invalid_argument& e) {
+        EXPECT_NE(std::string(e.what()).find("model.bin"), std::string::npos);
+        EXPECT_NE(std::string(e.what()).find("version 9"), std::string::npos);
+    }
+    std::mt19937 rng(3u);
+    for (int i = 0; i < 300; ++i) {  // random garbage: an error, never a crash
+        std::vector<std::uint8_t> garbage(static_cast<std::size_t>(rng() % 200));
+        for (auto& b : garbage) b = static_cast<std::uint8_t>(rng());
+        if (garbage.size() >= 8) std::copy(bytes.begin(), bytes.begin() + 8, garbage.begin());
+        EXPECT_THROW(BodyPartForest::deserialize(garbage.data(), garbage.size(), "g"), std::invalid_argument);
+    }
+}
+
+TEST(BodyForest, TrainingIsDeterministicWhateverTheThreads) {
+    const Toy a(2.0f, 10, 10), b(2.5f, 30, 5);
+    std::vector<LabelledImage> images = {a.image(), b.image()};
+    ForestParams params;
+    params.trees = 2;
+    params.max_depth = 8;
+    params.candidate_features = 30;
+    params.threads = 1;
+    const auto one = BodyPartForest::train(images, 3, 200, params).serialize();
+    params.threads = 3;
+    const auto three = BodyPartForest::train(images, 3, 200, params).serialize();
+    EXPECT_EQ(one, three);
+}
