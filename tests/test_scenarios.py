@@ -72,6 +72,18 @@ def test_written_recordings_hold_what_the_cameras_saw(tmp_path):
         assert np.array_equal(a.depth_m, b.depth_m)
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 5])
+def test_everyone_at_the_table_faces_its_centre(seed):
+    # seats all round the table (3 or 4 users in "group"): each headset looks inwards
+    scenario = build_scenario("group", seconds=0.2, seed=seed, frame_rate_hz=10.0)
+    for node in scenario.nodes:
+        pose = node.world_from_camera_true[0]
+        forward = pose[:3, 2] * [1, 0, 1]
+        inwards = -pose[:3, 3] * [1, 0, 1]
+        cosine = forward @ inwards / np.linalg.norm(forward) / np.linalg.norm(inwards)
+        assert cosine > 0.9, (node.node_id, cosine)
+
+
 def test_bad_arguments_name_themselves():
     with pytest.raises(ValueError, match="scenario: expected one of paper-table1"):
         build_scenario("duel")
@@ -81,6 +93,10 @@ def test_bad_arguments_name_themselves():
         build_scenario("group", sensor="realsense-d435")
     with pytest.raises(ValueError, match="axis"):
         build_scenario("paper-table1", axis="sideways")
+    with pytest.raises(ValueError, match="seed: expected an integer >= 0"):
+        build_scenario("group", seed=-1)
+    with pytest.raises(ValueError, match="amplitude_deg"):
+        build_scenario("paper-table1", amplitude_deg=float("nan"))
 
 
 def run_cli(*args):

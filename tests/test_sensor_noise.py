@@ -145,3 +145,19 @@ def test_bad_input(depth, error, match):
 def test_unknown_sensor_lists_the_choices():
     with pytest.raises(ValueError, match="xtion-pro-live"):
         sensor_model("realsense-d435")
+
+
+@pytest.mark.parametrize("model, match", [
+    (lambda: StructuredLight(0.5, 3.5, disparity_step_px=0), "disparity_step_px: expected a value > 0"),
+    (lambda: StructuredLight(0.5, 3.5, reference_focal_px=0), "reference_focal_px"),
+    (lambda: StructuredLight(3.5, 0.5), "min_range_m, max_range_m"),
+    (lambda: StructuredLight(float("nan"), 3.5), "min_range_m: expected a finite number"),
+    (lambda: StructuredLight("a", 3.5), "min_range_m: expected a finite number"),
+    (lambda: StructuredLight(0.5, 3.5, grazing_start_deg=80, grazing_end_deg=80), "grazing_start_deg"),
+    (lambda: StructuredLight(0.5, 3.5, edge_dropout=1.5), "edge_dropout"),
+    (lambda: TimeOfFlight(0.5, 3.5, noise_m=-1), "noise_m: expected a value >= 0"),
+    (lambda: TimeOfFlight(0.5, 3.5, noise_m=float("nan")), "noise_m"),
+])
+def test_bad_model_parameters_name_themselves(model, match):
+    with pytest.raises(ValueError, match=match):
+        model()

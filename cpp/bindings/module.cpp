@@ -8,6 +8,7 @@ void bind_mesh_renderer(nb::module_& m);
 void bind_sensor_noise(nb::module_& m);
 void bind_skinning(nb::module_& m);
 void bind_body_forest(nb::module_& m);
+void bind_body_tracking(nb::module_& m);
 
 NB_MODULE(_core, m) {
     m.doc() = "mutualmocap's C++ core (private: import the public names from mutualmocap)";
@@ -16,4 +17,5 @@ NB_MODULE(_core, m) {
     bind_sensor_noise(m);
     bind_skinning(m);
     bind_body_forest(m);
+    bind_body_tracking(m);
 }

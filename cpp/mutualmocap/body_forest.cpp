@@ -96,7 +96,7 @@ std::uint32_t crc32(const std::uint8_t* data, std::size_t size) {
 }
 
 constexpr char kMagic[8] = {'M', 'M', 'F', 'O', 'R', 'E', 'S', 'T'};
-constexpr std::uint32_t kVersion = 1;
+constexpr std::uint32_t kVersion = 2;  // 2: leaf probabilities stored as bytes (q / 255)
 
 template <typename T>
 void put(std::vector<std::uint8_t>& out, const T& value) {
@@ -184,8 +184,11 @@ BodyPartForest BodyPartForest::train(const std::vector<LabelledImage>& images, i
                 Node& node = forest.nodes_[static_cast<std::size_t>(job.node)];
                 const std::int32_t leaf = static_cast<std::int32_t>(forest.distributions_.size() / classes);
                 node.left = node.right = -leaf - 1;
+                // Probabilities are kept as q / 255 with q a byte, exactly what the model file
+                // stores: a quarter of the size, and the forest in memory is the forest on disk.
                 for (int c = 0; c < classes; ++c) {
-                    forest.distributions_.push_back(static_cast<float>(histogram[c] / count));
+                    const double q = std::round(255.0 * histogram[c] / count);
+                    forest.distributions_.push_back(static_cast<float>(q / 255.0));
                 }
             };
             if (job.depth >= params.max_depth || static_cast<int>(count) < params.min_samples ||
@@ -258,28 +261,37 @@ BodyPartForest BodyPartForest::train(const std::vector<LabelledImage>& images, i
     return forest;
 }
 
+void BodyPartForest::classify_pixel(const float* depth, const std::uint8_t* mask, int width, int height, int x,
+                                    int y, float* probabilities) const {
+    const float share = 1.0f / static_cast<float>(roots_.size());
+    const float d = depth[static_cast<std::size_t>(y) * width + x];
+    std::fill(probabilities, probabilities + classes_, 0.0f);
+    for (const std::int32_t root : roots_) {
+        std::int32_t at = root;
+        while (nodes_[static_cast<std::size_t>(at)].left >= 0) {
+            const Node& node = nodes_[static_cast<std::size_t>(at)];
+            at = feature(depth, mask, width, height, x, y, d, node.u, node.v) < node.threshold ? node.left
+                                                                                               : node.right;
+        }
+        const float* leaf = distributions_.data() +
+                            static_cast<std::size_t>(-nodes_[static_cast<std::size_t>(at)].left - 1) * classes_;
+        for (int c = 0; c < classes_; ++c) probabilities[c] += share * leaf[c];
+    }
+}
+
 void BodyPartForest::classify(const float* depth, const std::uint8_t* mask, int width, int height,
                               float* probabilities) const {
-    const float share = 1.0f / static_cast<float>(roots_.size());
     for (int y = 0; y < height; ++y) {
         for (int x = 0; x < width; ++x) {
             const std::size_t p = static_cast<std::size_t>(y) * width + x;
             float* out = probabilities + p * classes_;
-            std::fill(out, out + classes_, 0.0f);
             const float d = depth[p];
             const bool on_body = mask != nullptr ? mask[p] != 0 : d > 0.0f;
-            if (!on_body || !(d > 0.0f)) continue;
-            for (const std::int32_t root : roots_) {
-                std::int32_t at = root;
-                while (nodes_[static_cast<std::size_t>(at)].left >= 0) {
-                    const Node& node = nodes_[static_cast<std::size_t>(at)];
-                    at = feature(depth, mask, width, height, x, y, d, node.u, node.v) < node.threshold ? node.left
-                                                                                                       : node.right;
-                }
-                const float* leaf = distributions_.data() +
-                                    static_cast<std::size_t>(-nodes_[static_cast<std::size_t>(at)].left - 1) * classes_;
-                for (int c = 0; c < classes_; ++c) out[c] += share * leaf[c];
+            if (!on_body || !(d > 0.0f)) {
+                std::fill(out, out + classes_, 0.0f);
+                continue;
             }
+            classify_pixel(depth, mask, width, height, x, y, out);
         }
     }
 }
@@ -296,7 +308,7 @@ std::vector<std::uint8_t> BodyPartForest::serialize() const {
         put(out, n.u[0]); put(out, n.u[1]); put(out, n.v[0]); put(out, n.v[1]);
         put(out, n.threshold); put(out, n.left); put(out, n.right);
     }
-    for (const float p : distributions_) put(out, p);
+    for (const float p : distributions_) out.push_back(static_cast<std::uint8_t>(std::lround(p * 255.0f)));
     put(out, crc32(out.data(), out.size()));
     return out;
 }
@@ -317,7 +329,7 @@ BodyPartForest BodyPartForest::deserialize(const std::uint8_t* data, std::size_t
     const auto trees = get<std::uint32_t>(data, at);
     const auto nodes = get<std::uint32_t>(data, at);
     const auto leaves = get<std::uint32_t>(data, at);
-    const std::uint64_t expected = header + 4ull * trees + 28ull * nodes + 4ull * leaves * classes + 4;
+    const std::uint64_t expected = header + 4ull * trees + 28ull * nodes + 1ull * leaves * classes + 4;
     if (classes < 2 || classes > 255 || trees == 0 || nodes == 0) fail("its counts are inconsistent");
     if (expected != size) {
         fail("it holds " + std::to_string(size) + " bytes, its header says " + std::to_string(expected) +
@@ -338,7 +350,7 @@ BodyPartForest BodyPartForest::deserialize(const std::uint8_t* data, std::size_t
         n.right = get<std::int32_t>(data, at);
     }
     forest.distributions_.resize(static_cast<std::size_t>(leaves) * classes);
-    for (float& p : forest.distributions_) p = get<float>(data, at);
+    for (float& p : forest.distributions_) p = static_cast<float>(data[at++] / 255.0);
     for (const std::int32_t r : forest.roots_) {
         if (r < 0 || static_cast<std::uint32_t>(r) >= nodes) fail("a tree's root is out of range");
     }

@@ -56,6 +56,9 @@ public:
     // the trees, written to probabilities[pixel * classes + c]; other pixels get zeros.
     void classify(const float* depth, const std::uint8_t* mask, int width, int height,
                   float* probabilities) const;
+    // The same for one body pixel (x, y) with depth d > 0: writes `classes` probabilities.
+    void classify_pixel(const float* depth, const std::uint8_t* mask, int width, int height, int x, int y,
+                        float* probabilities) const;
 
     // The model file: a versioned binary with a checksum (docs/forest-format.md).
     std::vector<std::uint8_t> serialize() const;

@@ -6,6 +6,7 @@ The public API; the compiled core ``mutualmocap._core`` is private.
 from .camera import SENSOR_PROFILES, Intrinsics, SensorProfile, sensor_profile
 from .correction import BASE_POLICIES, FILL_MODES, CorrectedFrame, DepthCorrector, base_pose
 from .io.recording import RecordingWriter, open_recording
+from .tracking import JOINT_NAMES, BodyTracker, TrackedPerson, Tracker, TrackerModel
 from .geometry import (
     LEVEL_CAMERA_AXES,
     RIGID_TOLERANCE,
@@ -27,6 +28,11 @@ __version__ = "0.1.0"
 
 __all__ = [
     "BASE_POLICIES",
+    "JOINT_NAMES",
+    "BodyTracker",
+    "TrackedPerson",
+    "Tracker",
+    "TrackerModel",
     "FILL_MODES",
     "LEVEL_CAMERA_AXES",
     "RIGID_TOLERANCE",

@@ -22,7 +22,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         return args.run(args)
-    except (ValueError, TypeError, FileNotFoundError) as exc:
+    except (ValueError, TypeError, OSError) as exc:
         print(f"mutualmocap {args.command}: error: {exc}", file=sys.stderr)
         return 2
 
@@ -97,6 +97,38 @@ def _parser() -> argparse.ArgumentParser:
     synth.add_argument("--axis", choices=("pitch", "yaw", "roll"), default="roll", help="paper-table1: rotation axis (default: %(default)s)")
     synth.add_argument("--amplitude", type=float, default=10.0, help="paper-table1: rotation amplitude, degrees (default: %(default)s, as the paper)")
     synth.set_defaults(run=_synth)
+
+    train = commands.add_parser(
+        "train", help="train the body tracker's model (body-part forest) on the synthetic world",
+        description="Renders labelled depth images of people (MakeHuman bodies from --body-assets, "
+        "CMU clips from --mocap except the held-out test clips, blends, random poses within joint "
+        "limits, conversation motion, mirrored, every facing direction; the sensor's noise model; "
+        "a level camera at 0.9-1.8 m, people 1.5-3.5 m away), trains the forest and learns the "
+        "joints' push-back, and writes the model file (docs/model-card.md). The shipped model is "
+        "made by this command with the options the model card gives.")
+    train.add_argument("--out", type=Path, required=True, help="the model file to write")
+    train.add_argument("--mocap", type=Path, action="append", default=[],
+                       help="folder of CMU BVH clips (repeatable; default: procedural poses only)")
+    train.add_argument("--body-assets", type=Path, help="MakeHuman assets folder (default: capsule bodies only)")
+    train.add_argument("--images", type=int, default=8000, help="training images (default: %(default)s)")
+    train.add_argument("--validation-images", type=int, default=300,
+                       help="images for learning the push-back (default: %(default)s)")
+    train.add_argument("--seed", type=int, default=1, help="random seed (default: %(default)s)")
+    train.add_argument("--trees", type=int, default=3, help="trees (default: %(default)s)")
+    train.add_argument("--depth", type=int, default=20, help="maximum tree depth (default: %(default)s)")
+    train.add_argument("--pixels", type=int, default=500, help="training pixels per image (default: %(default)s)")
+    train.add_argument("--min-samples", type=int, default=40,
+                       help="a node with fewer training pixels becomes a leaf (default: %(default)s)")
+    train.add_argument("--features", type=int, default=100,
+                       help="candidate offset pairs per node (default: %(default)s)")
+    train.add_argument("--thresholds", type=int, default=10,
+                       help="candidate thresholds per offset pair (default: %(default)s)")
+    train.add_argument("--threads", type=int, default=2, help="training threads (default: %(default)s)")
+    train.add_argument("--augment-rotation", action="store_true",
+                       help="cameras with any roll (±90°) and pitch (±60°) instead of a level camera: the "
+                       "augmentation experiment's model, not the shipped one")
+    train.add_argument("--sensor", default="xtion-pro-live", help="sensor profile with a noise model (default: %(default)s)")
+    train.set_defaults(run=_train)
 
     sensors = commands.add_parser("sensors", help="list the built-in sensor profiles")
     sensors.add_argument("--json", action="store_true", help="print JSON")
@@ -209,11 +241,64 @@ def _synth(args) -> int:
     return 0
 
 
+def _train(args) -> int:
+    from .tracking.labelled_images import CameraRange
+    from .tracking.training import ForestSettings, train_model
+
+    for folder in args.mocap:
+        if not folder.is_dir():
+            raise FileNotFoundError(f"--mocap: expected a folder of BVH clips, {folder} is not a folder")
+    if args.body_assets is not None and not args.body_assets.is_dir():
+        raise FileNotFoundError(f"--body-assets: expected a MakeHuman assets folder, {args.body_assets} is not a folder")
+    for name in ("images", "validation_images", "trees", "depth", "pixels", "min_samples", "features", "thresholds"):
+        value = getattr(args, name)
+        if value < 1:
+            raise ValueError(f"--{name.replace('_', '-')}: expected a positive count, got {value}")
+    if not 1 <= args.threads <= 64:
+        raise ValueError(f"--threads: expected 1 ... 64, got {args.threads}")
+    if args.seed < 0:
+        raise ValueError(f"--seed: expected a non-negative integer, got {args.seed}")
+    if not args.out.parent.is_dir() and str(args.out.parent):
+        raise FileNotFoundError(f"--out: the folder {args.out.parent} does not exist")
+    cameras = CameraRange(pitch_deg=60.0, roll_deg=90.0) if args.augment_rotation else CameraRange()
+    settings = ForestSettings(trees=args.trees, max_depth=args.depth, pixels_per_image=args.pixels,
+                              candidate_features=args.features, candidate_thresholds=args.thresholds,
+                              min_samples=args.min_samples)
+    bars: dict[str, _Progress] = {}
+
+    def progress(stage: str, done: int, total: int) -> None:
+        if stage not in bars:
+            for bar in bars.values():
+                bar.finish()
+            bars.clear()
+            bars[stage] = _Progress(stage, unit="images")
+        bars[stage](done, total)
+
+    def log(line: str) -> None:
+        for bar in bars.values():
+            bar.finish()
+        bars.clear()
+        print(line, file=sys.stderr, flush=True)
+
+    model = train_model(mocap_dirs=args.mocap, body_assets=args.body_assets, images=args.images, seed=args.seed,
+                        settings=settings, cameras=cameras, sensor=args.sensor, threads=args.threads,
+                        validation_images=args.validation_images, progress=progress, log=log)
+    if args.augment_rotation:
+        model.training["augment_rotation"] = True
+    for bar in bars.values():
+        bar.finish()
+    model.save(args.out)
+    print(f"wrote {args.out} ({args.out.stat().st_size / 1e6:.1f} MB, {model.forest.node_count} nodes) "
+          f"in {model.training['seconds']:.0f} s")
+    return 0
+
+
 class _Progress:
     """A one-line progress bar on stderr (only when it is a terminal, at most 10 updates/s)."""
 
-    def __init__(self, label: str):
+    def __init__(self, label: str, unit: str = "frames"):
         self.label = label
+        self.unit = unit
         self.start = time.perf_counter()
         self.shown = 0.0
         self.live = sys.stderr.isatty()
@@ -228,7 +313,7 @@ class _Progress:
         rate = done / max(now - self.start, 1e-9)
         left = (total - done) / rate if rate > 0 else 0.0
         print(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] {done}/{total} "
-              f"{rate:.0f} frames/s, {left:.0f} s left ", end="", file=sys.stderr, flush=True)
+              f"{rate:.0f} {self.unit}/s, {left:.0f} s left ", end="", file=sys.stderr, flush=True)
 
     def finish(self) -> None:
         if self.live:

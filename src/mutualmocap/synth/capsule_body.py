@@ -65,12 +65,12 @@ def _capsule(length: float, radius: float) -> tuple[np.ndarray, np.ndarray, np.n
     """A capsule along +axis 0..length (unit direction (0, 0, 1)), as (vertices (N, 3), triangles
     (M, 3), t (N,) position along the bone in [0, 1])."""
     rings = []
-    for k in range(_CAP, 0, -1):  # the cap below the joint
+    for k in range(_CAP - 1, 0, -1):  # the cap below the joint (its pole is added below)
         angle = 0.5 * np.pi * k / _CAP
         rings.append((-radius * np.sin(angle), radius * np.cos(angle)))
     for k in range(_ALONG + 1):
         rings.append((length * k / _ALONG, radius))
-    for k in range(1, _CAP + 1):  # the cap beyond the far end
+    for k in range(1, _CAP):  # the cap beyond the far end
         angle = 0.5 * np.pi * k / _CAP
         rings.append((length + radius * np.sin(angle), radius * np.cos(angle)))
     phi = np.linspace(0.0, 2 * np.pi, _AROUND, endpoint=False)

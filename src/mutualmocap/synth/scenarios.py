@@ -130,6 +130,11 @@ def build_scenario(name: str, *, seconds: float = 10.0, seed: int = 0, sensor: s
         raise ValueError(f"frame_rate_hz: expected (0, 1000] frames per second, got {frame_rate_hz}")
     if axis not in ("pitch", "yaw", "roll"):
         raise ValueError(f"axis: expected 'pitch', 'yaw' or 'roll', got {axis!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
+    amplitude_deg = float(amplitude_deg)
+    if not (math.isfinite(amplitude_deg) and 0 <= amplitude_deg <= 90):
+        raise ValueError(f"amplitude_deg: expected a rotation amplitude in [0, 90] degrees, got {amplitude_deg}")
     rng = np.random.default_rng(seed)
     count = int(math.floor(seconds * rate + 1e-9)) + 1
     times_s = np.arange(count) / rate
@@ -170,7 +175,9 @@ def build_scenario(name: str, *, seconds: float = 10.0, seed: int = 0, sensor: s
         for k in range(users):
             heading = 2 * math.pi * k / users  # around the circle, from -Z
             position = (radius * math.sin(heading), 0.0, -radius * math.cos(heading))
-            facing = heading  # facing +Z when heading is 0: towards the centre
+            # facing_rad turns +Z about +Y, so the forward is (sin f, 0, cos f); towards the
+            # centre it is -position / radius
+            facing = math.atan2(-position[0], -position[2])
             height = float(rng.uniform(1.55, 1.90))
             motion = motion_for(conversation_motion(max(seconds, 1.0), frame_rate_hz=rate,
                                                     seed=seed * 101 + k, height_m=height,
@@ -180,12 +187,18 @@ def build_scenario(name: str, *, seconds: float = 10.0, seed: int = 0, sensor: s
             performers.append(Performer(person, make_body(motion, height), motion))
             world_from_hmd = world_from_hmd_from_motion(motion)
             if traces:
-                trace = traces[int(pick.integers(len(traces)))]
+                long_enough = [t for t in traces if t.duration_ns >= int(timestamps[-1])]
+                if not long_enough:
+                    longest = max(t.duration_ns for t in traces) / 1e9
+                    raise ValueError(f"seconds: the head traces last at most {longest:.0f} s, expected seconds "
+                                     f"<= {longest:.0f} with head traces, got {seconds}")
+                trace = long_enough[int(pick.integers(len(long_enough)))]
                 start = int(pick.integers(0, max(1, trace.duration_ns - int(timestamps[-1]))))
                 world_from_hmd = apply_head_trace(world_from_hmd, trace, timestamps, mode="perturb",
                                                   strength=head_trace_strength, start_ns=start)
             true = world_from_hmd @ mount
-            believed = believed_poses(true, timestamps, seed=seed * 7919 + k)
+            # the tracking error is the HMD's; the camera's follows through the mount's lever arm
+            believed = believed_poses(world_from_hmd, timestamps, seed=seed * 7919 + k) @ mount
             nodes.append(Node(f"headset{person}", sensor, profile.intrinsics, true, believed, wearer=person))
         room = Scene().add(
             Box([-4.0, 0.0, -4.0], [4.0, 2.8, 4.0], (205, 200, 190), inside=True),

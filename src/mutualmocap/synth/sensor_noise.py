@@ -49,6 +49,30 @@ from ..camera import SENSOR_PROFILES, Intrinsics
 __all__ = ["StructuredLight", "TimeOfFlight", "SENSOR_MODELS", "sensor_model", "surface_angles"]
 
 
+def _check_model(model, positive=(), non_negative=(), shares=()) -> None:
+    """Every field a finite real number; the named ones > 0, >= 0 or in [0, 1]; the range and
+    the grazing angles increasing. Raises ValueError naming the field."""
+    for name, value in vars(model).items():
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                or not np.isfinite(value):
+            raise ValueError(f"{name}: expected a finite number, got {value!r}")
+    for name in positive:
+        if not getattr(model, name) > 0:
+            raise ValueError(f"{name}: expected a value > 0, got {getattr(model, name)!r}")
+    for name in non_negative:
+        if not getattr(model, name) >= 0:
+            raise ValueError(f"{name}: expected a value >= 0, got {getattr(model, name)!r}")
+    for name in shares:
+        if not 0 <= getattr(model, name) <= 1:
+            raise ValueError(f"{name}: expected a probability in [0, 1], got {getattr(model, name)!r}")
+    if not 0 <= model.min_range_m < model.max_range_m:
+        raise ValueError(f"min_range_m, max_range_m: expected 0 <= min < max, got {model.min_range_m}, "
+                         f"{model.max_range_m}")
+    if not 0 <= model.grazing_start_deg < model.grazing_end_deg <= 90:
+        raise ValueError(f"grazing_start_deg, grazing_end_deg: expected 0 <= start < end <= 90 degrees, got "
+                         f"{model.grazing_start_deg}, {model.grazing_end_deg}")
+
+
 @dataclass(frozen=True)
 class StructuredLight:
     """A Kinect v1-style structured-light depth camera (see the module docstring)."""
@@ -61,6 +85,11 @@ class StructuredLight:
     grazing_start_deg: float = 70.0
     grazing_end_deg: float = 85.0
     edge_dropout: float = 0.5
+
+    def __post_init__(self) -> None:
+        _check_model(self, positive=("reference_focal_px", "disparity_step_px"), shares=("edge_dropout",))
+        if self.projector_offset_m == 0:  # (negative: the projector on the other side)
+            raise ValueError("projector_offset_m: expected a non-zero baseline in metres, got 0")
 
     def apply(self, depth_m: np.ndarray, intrinsics: Intrinsics, rng: np.random.Generator) -> np.ndarray:
         """The sensor's depth image (float32 metres, 0 = none) for the ideal ``depth_m``; the
@@ -84,6 +113,9 @@ class TimeOfFlight:
     flying_pixels: float = 0.5
     grazing_start_deg: float = 80.0
     grazing_end_deg: float = 88.0
+
+    def __post_init__(self) -> None:
+        _check_model(self, non_negative=("noise_m", "noise_per_m"), shares=("flying_pixels",))
 
     def apply(self, depth_m: np.ndarray, intrinsics: Intrinsics, rng: np.random.Generator) -> np.ndarray:
         """The sensor's depth image (float32 metres, 0 = none) for the ideal ``depth_m``; the

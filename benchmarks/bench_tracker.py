@@ -1,0 +1,125 @@
+"""The body tracker's figures (issue 4): accuracy on held-out CMU clips, how it falls with
+camera roll and pitch without correction, and its speed; JSON out.
+
+Accuracy (mutualmocap.tracking.evaluation): test images of the clips never used in training
+(mutualmocap.tracking.training.TEST_CLIPS) on MakeHuman bodies of other shapes than
+training's, Xtion noise model at 320×240, people 1.5–3.5 m away:
+
+- ``level``: a level camera 0.9–1.8 m high (the issue's targets);
+- ``roll_deg`` / ``pitch_deg``: the camera rolled about its axis by exactly ±θ, or looking
+  down at the body's middle at θ (from 1.5–3.5 m along the ray), uncorrected, for θ in 0, 10,
+  30, 60, 90; for the shipped model and, with ``--augmented-model``, the model trained with
+  full roll/pitch augmentation.
+
+Speed, one thread, whole sensor frames (floor and person) at 320×240: segmentation,
+classification + joint proposals, the skeleton step, and all of ``BodyTracker.track``. No open
+peer exists (NiTE is closed and gone); the issue's reference is the Kinect's ~200 frames/s on
+its GPU (Shotton et al.).
+
+    python benchmarks/bench_tracker.py [--data ../shared/data] [--images 500] [--curve-images 150]
+        [--model MODEL] [--augmented-model MODEL] [--out bench.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+import mutualmocap as mm  # noqa: E402
+from mutualmocap.tracking import BodyTracker, PersonSegmenter  # noqa: E402
+from mutualmocap.tracking.evaluation import evaluate  # noqa: E402
+from mutualmocap.tracking.labelled_images import CameraRange  # noqa: E402
+from mutualmocap.tracking.training import test_images  # noqa: E402
+
+ANGLES = (0, 10, 30, 60, 90)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data")
+    parser.add_argument("--images", type=int, default=500)
+    parser.add_argument("--curve-images", type=int, default=150)
+    parser.add_argument("--model", type=Path, help="tracker model (default: the shipped one)")
+    parser.add_argument("--augmented-model", type=Path, help="the roll/pitch-augmented model, for the curve")
+    parser.add_argument("--speed-frames", type=int, default=300)
+    parser.add_argument("--out", type=Path)
+    args = parser.parse_args()
+    mocap = [args.data / "mocap" / "cmu", args.data / "mocap" / "cmu131"]
+    assets = args.data / "bodymodel" / "makehuman"
+    if not assets.is_dir() or not all(m.is_dir() for m in mocap):
+        print(f"bench_tracker: needs the MakeHuman assets and CMU clips under {args.data}", file=sys.stderr)
+        return 2
+    K = mm.sensor_profile("xtion-pro-live").intrinsics
+    models = {"shipped": BodyTracker(args.model, smoothing=False)}
+    if args.augmented_model is not None:
+        models["augmented"] = BodyTracker(args.augmented_model, smoothing=False)
+    result: dict = {"sensor": "xtion-pro-live", "intrinsics": K.as_tuple(), "model": models["shipped"].model.training}
+
+    level = test_images(args.images, mocap_dirs=mocap, body_assets=assets, keep_full=True)
+    result["level"] = {name: evaluate(t, level, K) for name, t in models.items()}
+    curve: dict = {}
+    for axis in ("roll_deg", "pitch_deg"):
+        for angle in ANGLES:
+            cameras = (CameraRange(pitch_deg=0.0, roll_deg=float(angle), exact=True) if axis == "roll_deg"
+                       else CameraRange(pitch_deg=float(angle), roll_deg=0.0, exact=True, aim=True))
+            images = test_images(args.curve_images, mocap_dirs=mocap, body_assets=assets, seed=100 + angle,
+                                 cameras=cameras)
+            for name, tracker in models.items():
+                m = evaluate(tracker, images, K)
+                curve.setdefault(name, {}).setdefault(axis, {})[angle] = {
+                    k: m[k] for k in ("mean_per_class_accuracy", "joint_map", "mean_error_mm")}
+            print(f"{axis} {angle}: " + json.dumps({n: curve[n][axis][angle] for n in curve}), file=sys.stderr)
+    result["uncorrected_rotation"] = curve
+    result["speed"] = speed(level, K, args.speed_frames, args.model)
+    text = json.dumps(result, indent=2)
+    print(text)
+    if args.out is not None:
+        args.out.write_text(text + "\n")
+    return 0
+
+
+def speed(images, K, frames: int, model) -> dict:
+    """Milliseconds per frame (median of 5 passes over the frames) of each stage, one thread."""
+    frames_full = [im.full_depth_m for im in images[:frames]]
+    tracker = BodyTracker(model)
+    segmenter = PersonSegmenter(K)
+
+    def timed(run) -> float:
+        runs = []
+        for _ in range(5):
+            start = time.perf_counter()
+            for k, depth in enumerate(frames_full):
+                run(k, depth)
+            runs.append((time.perf_counter() - start) / len(frames_full) * 1e3)
+        return float(np.median(runs))
+
+    clock = [0]
+
+    def track(k, depth):
+        clock[0] += 16_666_667
+        tracker.track(depth, K, clock[0])
+
+    segmentation = timed(lambda k, d: segmenter.segment(d))
+    proposals = timed(lambda k, d: tracker.propose(d, K))
+    whole = timed(track)
+    people = float(np.mean([len(tracker.propose(d, K)[1]) for d in frames_full]))
+    return {
+        "frames": len(frames_full), "people_per_frame": round(people, 2), "threads": 1,
+        "segmentation_ms": round(segmentation, 3),
+        "classification_and_joints_ms": round(proposals - segmentation, 3),
+        "skeleton_ms": round(whole - proposals, 3),
+        "track_ms": round(whole, 3), "track_fps": round(1e3 / whole, 1),
+        "reference": "Kinect (Shotton et al. 2011): about 200 frames/s on the Xbox 360 GPU",
+    }
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

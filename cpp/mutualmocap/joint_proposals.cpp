@@ -1,0 +1,171 @@
+#include "mutualmocap/joint_proposals.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+namespace mutualmocap {
+
+JointProposer::JointProposer(BodyPartForest forest, std::vector<int> part_to_joint, std::vector<float> push_back_m,
+                             const Intrinsics& intrinsics, const JointProposalParams& params)
+    : forest_(std::move(forest)),
+      part_to_joint_(std::move(part_to_joint)),
+      push_back_m_(std::move(push_back_m)),
+      k_(intrinsics),
+      params_(params) {
+    k_.validate("intrinsics");
+    if (static_cast<int>(part_to_joint_.size()) != forest_.classes()) {
+        throw std::invalid_argument("part_to_joint: expected one entry per forest class (" +
+                                    std::to_string(forest_.classes()) + "), got " +
+                                    std::to_string(part_to_joint_.size()));
+    }
+    const int joints = static_cast<int>(push_back_m_.size());
+    if (joints < 1) throw std::invalid_argument("push_back_m: expected one value per joint, got none");
+    for (const int j : part_to_joint_) {
+        if (j < -1 || j >= joints) {
+            throw std::invalid_argument("part_to_joint: expected joints in -1 ... " + std::to_string(joints - 1) +
+                                        ", got " + std::to_string(j));
+        }
+    }
+    for (const float b : push_back_m_) {
+        if (!std::isfinite(b) || std::fabs(b) > 0.5f) {
+            throw std::invalid_argument("push_back_m: expected finite values within 0.5 m");
+        }
+    }
+    if (params_.stride < 1 || params_.stride > 16 || !(params_.min_probability >= 0.0f) ||
+        !(params_.bandwidth_m > 0.0f) || params_.max_points < 1 || params_.seeds < 1 || params_.iterations < 1 ||
+        !(params_.full_confidence_area_m2 > 0.0f)) {
+        throw std::invalid_argument(
+            "params: expected stride 1..16, min_probability >= 0, bandwidth_m > 0, positive counts and area");
+    }
+    person_depth_.assign(static_cast<std::size_t>(k_.width) * k_.height, 0.0f);
+    probabilities_.resize(static_cast<std::size_t>(forest_.classes()));
+    votes_.resize(static_cast<std::size_t>(joints));
+}
+
+void JointProposer::propose(const float* depth, const std::uint8_t* labels, std::uint8_t id, int x0, int y0, int x1,
+                            int y1, float* joints, float* confidence) {
+    const int w = k_.width, h = k_.height;
+    x0 = std::max(x0, 0); y0 = std::max(y0, 0);
+    x1 = std::min(x1, w - 1); y1 = std::min(y1, h - 1);
+    const float fx = static_cast<float>(k_.fx), fy = static_cast<float>(k_.fy);
+    const float cx = static_cast<float>(k_.cx), cy = static_cast<float>(k_.cy);
+    const int stride = params_.stride;
+    const float stride_area = static_cast<float>(stride * stride);
+    for (auto& v : votes_) v.clear();
+
+    // The person alone: probes onto anything else (another person included) read background.
+    for (int y = y0; y <= y1; ++y) {
+        for (int x = x0; x <= x1; ++x) {
+            const std::size_t p = static_cast<std::size_t>(y) * w + x;
+            person_depth_[p] = labels[p] == id && depth[p] > 0.0f ? depth[p] : 0.0f;
+        }
+    }
+    const int classes = forest_.classes();
+    std::vector<float> joint_probability(votes_.size());
+    // The stride grid is anchored at the image origin so that a person's votes do not depend
+    // on where its box starts.
+    for (int y = y0 + (stride - y0 % stride) % stride; y <= y1; y += stride) {
+        for (int x = x0 + (stride - x0 % stride) % stride; x <= x1; x += stride) {
+            const std::size_t p = static_cast<std::size_t>(y) * w + x;
+            const float d = person_depth_[p];
+            if (!(d > 0.0f)) continue;
+            forest_.classify_pixel(person_depth_.data(), nullptr, w, h, x, y, probabilities_.data());
+            std::fill(joint_probability.begin(), joint_probability.end(), 0.0f);
+            for (int c = 0; c < classes; ++c) {
+                const int j = part_to_joint_[static_cast<std::size_t>(c)];
+                if (j >= 0) joint_probability[static_cast<std::size_t>(j)] += probabilities_[static_cast<std::size_t>(c)];
+            }
+            const float point[3] = {(static_cast<float>(x) - cx) * d / fx, (static_cast<float>(y) - cy) * d / fy, d};
+            const float footprint = (d / fx) * (d / fy) * stride_area;
+            for (std::size_t j = 0; j < votes_.size(); ++j) {
+                const float pj = joint_probability[j];
+                if (pj < params_.min_probability || pj <= 0.0f) continue;
+                votes_[j].push_back({{point[0], point[1], point[2]}, pj * d * d, pj * footprint});
+            }
+        }
+    }
+    for (int y = y0; y <= y1; ++y) {
+        std::fill(person_depth_.begin() + static_cast<std::ptrdiff_t>(y) * w + x0,
+                  person_depth_.begin() + static_cast<std::ptrdiff_t>(y) * w + x1 + 1, 0.0f);
+    }
+
+    const float inv_b2 = 1.0f / (params_.bandwidth_m * params_.bandwidth_m);
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    for (std::size_t j = 0; j < votes_.size(); ++j) {
+        std::vector<Vote>& votes = votes_[j];
+        float* out = joints + 3 * j;
+        if (votes.empty()) {
+            out[0] = out[1] = out[2] = nan;
+            confidence[j] = 0.0f;
+            continue;
+        }
+        // Mean shift on an even subsample (every k-th vote) when there are many.
+        sample_.clear();
+        const std::size_t step = (votes.size() + static_cast<std::size_t>(params_.max_points) - 1) /
+                                 static_cast<std::size_t>(params_.max_points);
+        for (std::size_t i = 0; i < votes.size(); i += step) sample_.push_back(votes[i]);
+        std::vector<std::array<float, 3>> starts;
+        double mean[3] = {0, 0, 0}, total = 0.0;
+        for (const Vote& v : sample_) {
+            for (int a = 0; a < 3; ++a) mean[a] += static_cast<double>(v.weight) * v.point[a];
+            total += v.weight;
+        }
+        starts.push_back({static_cast<float>(mean[0] / total), static_cast<float>(mean[1] / total),
+                          static_cast<float>(mean[2] / total)});
+        std::vector<std::size_t> heaviest(sample_.size());
+        for (std::size_t i = 0; i < heaviest.size(); ++i) heaviest[i] = i;
+        const std::size_t extra = std::min<std::size_t>(static_cast<std::size_t>(params_.seeds - 1), heaviest.size());
+        std::partial_sort(heaviest.begin(), heaviest.begin() + static_cast<std::ptrdiff_t>(extra), heaviest.end(),
+                          [&](std::size_t a, std::size_t b) {
+                              return sample_[a].weight > sample_[b].weight || (sample_[a].weight == sample_[b].weight && a < b);
+                          });
+        for (std::size_t i = 0; i < extra; ++i) {
+            const Vote& v = sample_[heaviest[i]];
+            starts.push_back({v.point[0], v.point[1], v.point[2]});
+        }
+        float best[3] = {starts[0][0], starts[0][1], starts[0][2]};
+        double best_density = -1.0;
+        for (const auto& start : starts) {
+            float m[3] = {start[0], start[1], start[2]};
+            double density = 0.0;
+            for (int it = 0; it < params_.iterations; ++it) {
+                double s[3] = {0, 0, 0}, sw = 0.0;
+                for (const Vote& v : sample_) {
+                    const float dx = v.point[0] - m[0], dy = v.point[1] - m[1], dz = v.point[2] - m[2];
+                    const float k = v.weight * std::exp(-(dx * dx + dy * dy + dz * dz) * inv_b2);
+                    s[0] += static_cast<double>(k) * v.point[0];
+                    s[1] += static_cast<double>(k) * v.point[1];
+                    s[2] += static_cast<double>(k) * v.point[2];
+                    sw += k;
+                }
+                density = sw;
+                if (!(sw > 0.0)) break;
+                const float next[3] = {static_cast<float>(s[0] / sw), static_cast<float>(s[1] / sw),
+                                       static_cast<float>(s[2] / sw)};
+                const float moved = std::fabs(next[0] - m[0]) + std::fabs(next[1] - m[1]) + std::fabs(next[2] - m[2]);
+                m[0] = next[0]; m[1] = next[1]; m[2] = next[2];
+                if (moved < 1e-4f) break;
+            }
+            if (density > best_density) {
+                best_density = density;
+                best[0] = m[0]; best[1] = m[1]; best[2] = m[2];
+            }
+        }
+        // Confidence from the probability-weighted surface area within one bandwidth of the mode.
+        double support = 0.0;
+        for (const Vote& v : votes) {
+            const float dx = v.point[0] - best[0], dy = v.point[1] - best[1], dz = v.point[2] - best[2];
+            if ((dx * dx + dy * dy + dz * dz) * inv_b2 <= 1.0f) support += v.area_m2;
+        }
+        confidence[j] = static_cast<float>(1.0 - std::exp(-support / params_.full_confidence_area_m2));
+        const float range = std::sqrt(best[0] * best[0] + best[1] * best[1] + best[2] * best[2]);
+        const float push = range > 0.0f ? push_back_m_[j] / range : 0.0f;
+        for (int a = 0; a < 3; ++a) out[a] = best[a] * (1.0f + push);
+    }
+}
+
+}  // namespace mutualmocap

@@ -1,0 +1,61 @@
+// Joint proposals for one segmented person (issue 4; Shotton et al., CVPR 2011, section 4):
+// every body pixel is classified by the forest, each joint gathers the 3-D points of the parts
+// that vote for it, weighted by probability times pixel area (z^2), and weighted mean shift
+// finds the densest mode; the mode is pushed back along its viewing ray by a learned per-joint
+// depth (the surface is in front of the joint), and a confidence says how much probability mass
+// supports it.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "mutualmocap/body_forest.hpp"
+#include "mutualmocap/intrinsics.hpp"
+
+namespace mutualmocap {
+
+struct JointProposalParams {
+    int stride = 2;                      // classify every stride-th pixel in x and y
+    float min_probability = 0.1f;        // a pixel votes for a joint from this summed probability
+    float bandwidth_m = 0.06f;           // Gaussian mean-shift kernel exp(-|d|^2 / b^2)
+    int max_points = 300;                // mean shift runs on at most this many votes per joint
+    int seeds = 4;                       // starts: the weighted mean and the heaviest votes
+    int iterations = 12;
+    float full_confidence_area_m2 = 0.0015f;  // supporting area for confidence 1 - 1/e
+};
+
+class JointProposer {
+public:
+    // part_to_joint: per forest class, the joint it votes for (-1: none, e.g. the background);
+    // push_back_m: per joint, metres added along the viewing ray.
+    JointProposer(BodyPartForest forest, std::vector<int> part_to_joint, std::vector<float> push_back_m,
+                  const Intrinsics& intrinsics, const JointProposalParams& params);
+
+    int joint_count() const { return static_cast<int>(push_back_m_.size()); }
+    const BodyPartForest& forest() const { return forest_; }
+
+    // The joints of the person whose pixels have `id` in `labels`, searched in the inclusive
+    // pixel box x0..x1, y0..y1. Writes joints (joint_count x 3, camera frame metres; NaN where no
+    // pixel voted) and confidence (joint_count, in [0, 1]).
+    void propose(const float* depth, const std::uint8_t* labels, std::uint8_t id, int x0, int y0, int x1, int y1,
+                 float* joints, float* confidence);
+
+private:
+    struct Vote {
+        float point[3];
+        float weight;      // probability * z^2
+        float area_m2;     // probability * pixel footprint * stride^2
+    };
+
+    BodyPartForest forest_;
+    std::vector<int> part_to_joint_;
+    std::vector<float> push_back_m_;
+    Intrinsics k_;
+    JointProposalParams params_;
+    std::vector<float> person_depth_;            // the person alone, zero elsewhere
+    std::vector<float> probabilities_;
+    std::vector<std::vector<Vote>> votes_;       // per joint
+    std::vector<Vote> sample_;
+};
+
+}  // namespace mutualmocap

@@ -1,0 +1,235 @@
+"""The body tracker: people, their 15 joints and a track id per person, from level depth images.
+
+:class:`Tracker` is the interface every backend implements (this forest is the built-in one;
+an RGB or a vendor tracker can plug in later). :class:`BodyTracker` runs, per frame:
+
+1. person segmentation (:class:`~.segmentation.PersonSegmenter`, C++);
+2. per person, body-part classification and weighted mean shift per joint with a learned
+   push-back (:cpp:class:`JointProposer`, C++);
+3. the skeleton step (here): a track id per person kept across frames by the nearest
+   centroid, bone lengths learned per track and joints that break them marked unsupported,
+   unsupported joints held at their last estimate (or their parent joint), and a One Euro
+   filter per track. Parameters and reasons: docs/body-tracker.md.
+
+Joints are in the input image's camera frame (OpenCV axes, metres). Feed it Base images (the
+corrector's output) so that the camera is level, as the forest was trained.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import _core
+from ..camera import Intrinsics
+from ..parts import PART_INDEX, PARTS
+from ..skeleton import JOINT_INDEX, JOINTS
+from .model import TrackerModel, shipped_model_path
+from .one_euro import OneEuroFilter
+from .segmentation import PersonSegment, PersonSegmenter, check_depth_image
+
+__all__ = ["Tracker", "TrackedPerson", "BodyTracker", "BONES", "JOINT_NAMES", "JOINT_VOTES"]
+
+JOINT_NAMES: tuple[str, ...] = JOINTS
+
+# (parent, child) joint pairs of the tracker skeleton, from the torso outwards.
+BONES: tuple[tuple[str, str], ...] = (
+    ("torso", "neck"), ("neck", "head"),
+    ("neck", "left_shoulder"), ("left_shoulder", "left_elbow"), ("left_elbow", "left_hand"),
+    ("neck", "right_shoulder"), ("right_shoulder", "right_elbow"), ("right_elbow", "right_hand"),
+    ("torso", "left_hip"), ("left_hip", "left_knee"), ("left_knee", "left_foot"),
+    ("torso", "right_hip"), ("right_hip", "right_knee"), ("right_knee", "right_foot"),
+)
+# The parts whose pixels vote for each joint: the region around the joint itself (the wrist
+# region for the hand joint at the wrist, the ankle region for the foot joint at the ankle), not
+# the limb segments of parts.PART_TO_JOINT, whose centres lie 10-20 cm from the joint
+# (docs/body-tracker.md, "Which parts vote").
+JOINT_VOTES: dict[str, tuple[str, ...]] = {
+    "head": ("head_upper_left", "head_upper_right", "head_lower_left", "head_lower_right"),
+    "neck": ("neck",),
+    "torso": ("torso_upper_left", "torso_upper_right", "torso_lower_left", "torso_lower_right"),
+}
+for _side in ("left", "right"):
+    JOINT_VOTES.update({f"{_side}_shoulder": (f"{_side}_shoulder",), f"{_side}_elbow": (f"{_side}_elbow",),
+                        f"{_side}_hand": (f"{_side}_wrist",), f"{_side}_hip": (f"{_side}_hip",),
+                        f"{_side}_knee": (f"{_side}_knee",), f"{_side}_foot": (f"{_side}_ankle",)})
+del _side
+_VOTE_OF_PART = [-1] * len(PARTS)
+for _joint, _parts in JOINT_VOTES.items():
+    for _part in _parts:
+        _VOTE_OF_PART[PART_INDEX[_part]] = JOINT_INDEX[_joint]
+del _joint, _parts, _part
+
+_BONE_INDEX = np.array([(JOINT_INDEX[a], JOINT_INDEX[b]) for a, b in BONES])
+_PARENT = {JOINT_INDEX[b]: JOINT_INDEX[a] for a, b in BONES}
+_ROOT_FIRST = ("torso",) + tuple(b for _, b in BONES)  # parents before children
+
+
+@dataclass
+class TrackedPerson:
+    """One person in one frame. joints: (15, 3) metres in the input camera frame, in
+    ``JOINT_NAMES`` order; confidence: (15,) in [0, 1]; supported: (15,) the joint was found in
+    this frame (False: held from before or put at its parent, confidence 0)."""
+
+    track_id: int
+    joints: np.ndarray
+    confidence: np.ndarray
+    supported: np.ndarray
+    segment: PersonSegment
+    timestamp_ns: int
+
+
+class Tracker(abc.ABC):
+    """A body tracker backend: depth images in, people out."""
+
+    @abc.abstractmethod
+    def track(self, depth_m: np.ndarray, intrinsics: Intrinsics, timestamp_ns: int) -> list[TrackedPerson]:
+        """The people in one (H, W) float32 depth image (metres, 0 = none) taken at
+        ``timestamp_ns``; frames of one stream in time order."""
+
+    @abc.abstractmethod
+    def reset(self) -> None:
+        """Forget all tracks (a new stream starts)."""
+
+
+@dataclass
+class _Track:
+    track_id: int
+    centroid: np.ndarray
+    last_ns: int
+    joints: np.ndarray
+    filter: OneEuroFilter
+    bone_sum: np.ndarray = field(default_factory=lambda: np.zeros(len(BONES)))
+    bone_count: np.ndarray = field(default_factory=lambda: np.zeros(len(BONES)))
+
+
+class BodyTracker(Tracker):
+    """The forest body tracker.
+
+    model: a :class:`TrackerModel`, a path to a model file, or None for the shipped model.
+    smoothing: run the One Euro filter (min_cutoff_hz, beta) over each track's joints.
+    min_confidence: joints below it are unsupported. bone_tolerance: a joint whose bone to its
+    parent differs from the track's learned length by more than this share is unsupported.
+    max_match_m: a person continues a track whose centroid was within this distance.
+    forget_after_s: tracks unseen this long end.
+    """
+
+    def __init__(self, model=None, *, smoothing: bool = True, min_cutoff_hz: float = 1.5, beta: float = 0.8,
+                 min_confidence: float = 0.2, bone_tolerance: float = 0.35, max_match_m: float = 0.5,
+                 forget_after_s: float = 1.0):
+        if model is None:
+            model = TrackerModel.load(shipped_model_path())
+        elif not isinstance(model, TrackerModel):
+            model = TrackerModel.load(model)
+        self.model = model
+        self.smoothing = bool(smoothing)
+        self.min_cutoff_hz, self.beta = min_cutoff_hz, beta
+        OneEuroFilter(min_cutoff_hz, beta)  # checks the parameters now
+        if not 0.0 <= min_confidence <= 1.0:
+            raise ValueError(f"min_confidence: expected a value in [0, 1], got {min_confidence!r}")
+        if not bone_tolerance > 0:
+            raise ValueError(f"bone_tolerance: expected a share > 0, got {bone_tolerance!r}")
+        if not max_match_m > 0 or not forget_after_s > 0:
+            raise ValueError("max_match_m, forget_after_s: expected positive values")
+        self.min_confidence = min_confidence
+        self.bone_tolerance = bone_tolerance
+        self.max_match_m = max_match_m
+        self.forget_after_ns = int(forget_after_s * 1e9)
+        self._stages: dict[tuple, tuple[PersonSegmenter, object]] = {}
+        self._tracks: list[_Track] = []
+        self._next_id = 1
+        self._last_ns: int | None = None
+
+    def reset(self) -> None:
+        self._tracks = []
+        self._last_ns = None
+
+    def _stages_for(self, intrinsics: Intrinsics):
+        key = intrinsics.as_tuple()
+        if key not in self._stages:
+            p = self.model.proposal
+            proposer = _core.JointProposer(self.model.forest, _VOTE_OF_PART, self.model.push_back_m, *key,
+                                           int(p["stride"]), float(p["min_probability"]), float(p["bandwidth_m"]),
+                                           int(p["max_points"]), int(p["seeds"]), int(p["iterations"]),
+                                           float(p["full_confidence_area_m2"]))
+            self._stages[key] = (PersonSegmenter(intrinsics), proposer)
+        return self._stages[key]
+
+    def propose(self, depth_m, intrinsics: Intrinsics):
+        """Stages 1 and 2 only: (labels, [(segment, joints (15, 3) with NaN where no vote,
+        confidence (15,))])."""
+        if not isinstance(intrinsics, Intrinsics):
+            raise TypeError(f"intrinsics: expected mutualmocap.Intrinsics, got {type(intrinsics).__name__}")
+        depth_m = check_depth_image(depth_m, intrinsics)
+        segmenter, proposer = self._stages_for(intrinsics)
+        labels, segments = segmenter.segment(depth_m)
+        found = []
+        for s in segments:
+            joints = np.empty((len(JOINTS), 3), np.float32)
+            confidence = np.empty(len(JOINTS), np.float32)
+            proposer.propose(depth_m, labels, s.id, *s.box, joints, confidence)
+            found.append((s, joints.astype(np.float64), confidence.astype(np.float64)))
+        return labels, found
+
+    def track(self, depth_m, intrinsics: Intrinsics, timestamp_ns: int) -> list[TrackedPerson]:
+        if isinstance(timestamp_ns, bool) or not isinstance(timestamp_ns, (int, np.integer)):
+            raise TypeError(f"timestamp_ns: expected an integer time in nanoseconds, got {type(timestamp_ns).__name__}")
+        timestamp_ns = int(timestamp_ns)
+        if self._last_ns is not None and timestamp_ns <= self._last_ns:
+            raise ValueError(f"timestamp_ns: expected times that increase, got {timestamp_ns} after {self._last_ns} "
+                             "(call reset() to start a new stream)")
+        _, found = self.propose(depth_m, intrinsics)
+        self._last_ns = timestamp_ns
+        self._tracks = [t for t in self._tracks if timestamp_ns - t.last_ns <= self.forget_after_ns]
+        people = []
+        taken: set[int] = set()
+        # Greedy nearest-centroid association, closest pairs first.
+        pairs = sorted((float(np.linalg.norm(np.asarray(s.centroid) - t.centroid)), i, k)
+                       for i, (s, _, _) in enumerate(found) for k, t in enumerate(self._tracks))
+        match: dict[int, _Track] = {}
+        for distance, i, k in pairs:
+            if distance > self.max_match_m or i in match or k in taken:
+                continue
+            match[i] = self._tracks[k]
+            taken.add(k)
+        for i, (segment, joints, confidence) in enumerate(found):
+            track = match.get(i)
+            if track is None:
+                track = _Track(self._next_id, np.asarray(segment.centroid), timestamp_ns, joints.copy(),
+                               OneEuroFilter(self.min_cutoff_hz, self.beta))
+                self._next_id += 1
+                self._tracks.append(track)
+            people.append(self._skeleton(track, segment, joints, confidence, timestamp_ns))
+        return people
+
+    def _skeleton(self, track: _Track, segment: PersonSegment, joints, confidence, timestamp_ns) -> TrackedPerson:
+        supported = np.isfinite(joints).all(axis=1) & (confidence >= self.min_confidence)
+        # Bone lengths: learned from bones whose both ends are supported; a joint that makes
+        # its bone much longer or shorter than learned loses its support.
+        lengths = np.linalg.norm(joints[_BONE_INDEX[:, 1]] - joints[_BONE_INDEX[:, 0]], axis=1)
+        both = supported[_BONE_INDEX[:, 0]] & supported[_BONE_INDEX[:, 1]]
+        known = track.bone_count >= 5
+        mean = np.where(known, track.bone_sum / np.maximum(track.bone_count, 1), np.nan)
+        broken = both & known & (np.abs(lengths - mean) > self.bone_tolerance * mean)
+        supported[_BONE_INDEX[broken, 1]] = False
+        keep = both & ~broken
+        track.bone_sum[keep] += lengths[keep]
+        track.bone_count[keep] += 1
+        confidence = np.where(supported, confidence, 0.0)
+        out = np.where(supported[:, None], joints, np.nan)
+        # Unsupported joints: the track's last estimate, else the parent joint, else the centroid.
+        held = np.isfinite(track.joints).all(axis=1)
+        out[~supported & held] = track.joints[~supported & held]
+        for name in _ROOT_FIRST:
+            j = JOINT_INDEX[name]
+            if not np.isfinite(out[j]).all():
+                parent = _PARENT.get(j)
+                out[j] = out[parent] if parent is not None and np.isfinite(out[parent]).all() else segment.centroid
+        if self.smoothing:
+            out = track.filter(out, timestamp_ns * 1e-9)
+        track.joints = out
+        track.centroid = np.asarray(segment.centroid)
+        track.last_ns = timestamp_ns
+        return TrackedPerson(track.track_id, out, confidence, supported, segment, timestamp_ns)

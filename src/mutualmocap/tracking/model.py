@@ -1,0 +1,113 @@
+"""The body tracker's model file: the body-part forest plus what the tracker needs around it.
+
+Layout (docs/forest-format.md, "Tracker model"): the 8 bytes ``MMTRACK1``, a little-endian
+uint32 n, n bytes of UTF-8 JSON (the metadata below), then the forest in its own checksummed
+format. The metadata: ``parts`` and ``joints`` (the label and joint names, which must match
+this package's), ``push_back_m`` (per joint), ``proposal`` (joint-proposal parameters) and
+``training`` (what made it: data, seeds, hyper-parameters, figures). Writing goes to a
+temporary file that is renamed into place, so a failed write leaves no half-written model.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import struct
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .. import _core
+from ..parts import PARTS
+from ..skeleton import JOINTS
+
+__all__ = ["TrackerModel", "MAGIC", "DEFAULT_PROPOSAL", "shipped_model_path"]
+
+MAGIC = b"MMTRACK1"
+
+DEFAULT_PROPOSAL = {
+    "stride": 2,
+    "min_probability": 0.1,
+    "bandwidth_m": 0.06,
+    "max_points": 300,
+    "seeds": 4,
+    "iterations": 12,
+    "full_confidence_area_m2": 0.0015,
+}
+
+
+def shipped_model_path() -> Path:
+    """The model that ships in the package (docs/model-card.md)."""
+    return Path(__file__).with_name("models") / "body_tracker.mmtrack"
+
+
+@dataclass
+class TrackerModel:
+    forest: object                       # mutualmocap._core.BodyPartForest
+    push_back_m: list[float]              # per joint (JOINT_NAMES order), metres along the ray
+    proposal: dict = field(default_factory=lambda: dict(DEFAULT_PROPOSAL))
+    training: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if len(self.push_back_m) != len(JOINTS):
+            raise ValueError(f"push_back_m: expected {len(JOINTS)} values, got {len(self.push_back_m)}")
+        if self.forest.classes != len(PARTS):
+            raise ValueError(f"forest: expected {len(PARTS)} classes (mutualmocap.parts.PARTS), "
+                             f"got {self.forest.classes}")
+        if not all(isinstance(v, float) and math.isfinite(v) and abs(v) <= 0.5 for v in self.push_back_m):
+            raise ValueError(f"push_back_m: expected finite distances within 0.5 m, got {self.push_back_m}")
+        unknown = set(self.proposal) - set(DEFAULT_PROPOSAL)
+        if unknown:
+            raise ValueError(f"proposal: unknown parameters {sorted(unknown)}")
+        for name, value in self.proposal.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise ValueError(f"proposal: expected {name} a finite number >= 0, got {value!r}")
+
+    def to_bytes(self) -> bytes:
+        meta = json.dumps({"parts": list(PARTS), "joints": list(JOINTS), "push_back_m": list(self.push_back_m),
+                           "proposal": self.proposal, "training": self.training}, sort_keys=True).encode()
+        return MAGIC + struct.pack("<I", len(meta)) + meta + self.forest.serialize()
+
+    def save(self, path) -> None:
+        path = Path(path)
+        data = self.to_bytes()
+        directory = path.parent if str(path.parent) else Path(".")
+        fd, temporary = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=directory)
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+            os.replace(temporary, path)
+        except BaseException:
+            Path(temporary).unlink(missing_ok=True)
+            raise
+
+    @classmethod
+    def from_bytes(cls, data: bytes, source: str = "<bytes>") -> "TrackerModel":
+        if len(data) < 12 or data[:8] != MAGIC:
+            raise ValueError(f"{source}: not a mutualmocap tracker model (expected it to start with {MAGIC!r})")
+        (n,) = struct.unpack("<I", data[8:12])
+        if 12 + n > len(data):
+            raise ValueError(f"{source}: truncated tracker model (metadata of {n} bytes, file of {len(data)})")
+        try:
+            meta = json.loads(data[12:12 + n].decode())
+        except (UnicodeDecodeError, json.JSONDecodeError) as error:
+            raise ValueError(f"{source}: damaged tracker model metadata ({error})") from None
+        if not isinstance(meta, dict) or meta.get("parts") != list(PARTS) or meta.get("joints") != list(JOINTS):
+            raise ValueError(f"{source}: the model's part or joint names differ from this mutualmocap version's")
+        forest = _core.BodyPartForest.deserialize(data[12 + n:], source)
+        try:
+            proposal = dict(DEFAULT_PROPOSAL)
+            proposal.update(meta.get("proposal", {}))
+            return cls(forest, [float(v) for v in meta["push_back_m"]], proposal, dict(meta.get("training", {})))
+        except (KeyError, TypeError, ValueError) as error:
+            raise ValueError(f"{source}: damaged tracker model metadata ({error})") from None
+
+    @classmethod
+    def load(cls, path) -> "TrackerModel":
+        path = Path(path)
+        try:
+            data = path.read_bytes()
+        except FileNotFoundError:
+            raise FileNotFoundError(f"model: no tracker model at {path}") from None
+        return cls.from_bytes(data, str(path))

@@ -1,0 +1,272 @@
+"""The body tracker's pieces: segmentation, the One Euro filter, the model file, the skeleton
+step, mirroring and the accuracy measures. The shipped model's accuracy on held-out clips is
+in test_tracking_accuracy.py (it needs ../shared/data)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mutualmocap as mm
+from mutualmocap import _core
+from mutualmocap.parts import PARTS
+from mutualmocap.skeleton import JOINTS
+from mutualmocap.tracking import BodyTracker, OneEuroFilter, PersonSegmenter, TrackerModel
+from mutualmocap.tracking.evaluation import average_precision
+from mutualmocap.tracking.labelled_images import MIRRORED_JOINTS, MIRRORED_PARTS, _mirror
+from mutualmocap.tracking.model import MAGIC
+
+K = mm.sensor_profile("xtion-pro-live").intrinsics
+
+
+def scene_depth(boxes, camera_height=1.2):
+    """A level camera camera_height above a floor; boxes (x0, x1, z, top) facing it."""
+    v, u = np.mgrid[0:K.height, 0:K.width].astype(np.float64)
+    rx, ry = (u - K.cx) / K.fx, (v - K.cy) / K.fy
+    depth = np.where(ry > 0, camera_height / np.maximum(ry, 1e-9), np.inf)
+    for x0, x1, z, top in boxes:
+        x, up = rx * z, camera_height - ry * z
+        hit = (x >= x0) & (x <= x1) & (up >= 0) & (up <= top) & (z < depth)
+        depth[hit] = z
+    return np.where(depth < 8, depth, 0).astype(np.float32)
+
+
+def toy_model(seed=1):
+    """A small forest on toy blocks (upper half head parts, lower half torso parts): enough
+    for the file and the skeleton step, not a body tracker."""
+    depths, labels = [], []
+    for i in range(4):
+        d = np.zeros(K.shape, np.float32)
+        lab = np.zeros(K.shape, np.uint8)
+        y0, x0 = 40 + 10 * i, 60 + 40 * i
+        d[y0:y0 + 120, x0:x0 + 40] = 2.0
+        lab[y0:y0 + 60, x0:x0 + 40] = PARTS.index("head_upper_left")
+        lab[y0 + 60:y0 + 120, x0:x0 + 40] = PARTS.index("torso_upper_left")
+        depths.append(d)
+        labels.append(lab)
+    forest = _core.BodyPartForest.train(depths, labels, len(PARTS), 300, 1, 8, 30, 5, 10, 100.0, seed, 1)
+    return TrackerModel(forest, [0.05] * len(JOINTS), training={"toy": True})
+
+
+# --------------------------------------------------------------------------------------------
+# Segmentation
+# --------------------------------------------------------------------------------------------
+
+def test_segmentation_keeps_people_and_drops_floor_table_and_wall():
+    depth = scene_depth([(-0.2, 0.2, 2.5, 1.75), (0.6, 1.4, 2.0, 0.74), (-3, 3, 5.0, 2.8), (-1.2, -0.8, 3.0, 1.6)])
+    segmenter = PersonSegmenter(K)
+    labels, people = segmenter.segment(depth)
+    assert segmenter.floor_y_m == pytest.approx(1.2, abs=0.02)
+    assert [p.id for p in people] == [1, 2]
+    assert people[0].centroid[0] < people[1].centroid[0]
+    assert people[0].centroid[2] == pytest.approx(3.0, abs=0.01)
+    assert people[1].centroid[2] == pytest.approx(2.5, abs=0.01)
+    assert set(np.unique(labels)) == {0, 1, 2}
+    assert np.all(depth[labels == 2] == np.float32(2.5))
+
+
+def test_segmentation_of_a_cut_out_person_without_floor():
+    # a person alone (the floor already removed): no floor is found, the person is kept
+    depth = scene_depth([(-0.2, 0.2, 2.5, 1.75)])
+    depth[depth != np.float32(2.5)] = 0
+    segmenter = PersonSegmenter(K)
+    _, people = segmenter.segment(depth)
+    assert segmenter.floor_y_m is None and len(people) == 1
+
+
+@pytest.mark.parametrize("depth, error, match", [
+    ([[1.0]], TypeError, "depth_m: expected a numpy array"),
+    (np.zeros((240, 320), np.float64), TypeError, "depth_m: expected dtype float32"),
+    (np.zeros((10, 10), np.float32), ValueError, r"depth_m: expected shape \(240, 320\)"),
+    (np.full((240, 320), np.nan, np.float32), ValueError, "depth_m: expected finite depths"),
+    (np.full((240, 320), -1, np.float32), ValueError, "depth_m: expected finite depths"),
+])
+def test_bad_depth_input_is_named(depth, error, match):
+    with pytest.raises(error, match=match):
+        PersonSegmenter(K).segment(depth)
+
+
+def test_fuzzed_depth_never_crashes():
+    rng = np.random.default_rng(5)
+    segmenter = PersonSegmenter(K)
+    tracker = BodyTracker(toy_model())
+    for k in range(30):
+        depth = rng.choice([0.0, 0.5, 1.0, 2.5, 7.0, 1e6], size=K.shape).astype(np.float32)
+        if k % 3 == 0:
+            depth = (rng.random(K.shape) * 6).astype(np.float32)
+        labels, people = segmenter.segment(depth)
+        assert labels.shape == K.shape and len(people) <= 255
+        tracker.track(depth, K, k + 1)
+
+
+# --------------------------------------------------------------------------------------------
+# One Euro filter
+# --------------------------------------------------------------------------------------------
+
+def test_one_euro_settles_on_a_constant_and_follows_a_step():
+    f = OneEuroFilter(min_cutoff_hz=1.0, beta=0.0)
+    assert f(np.array([2.0]), 0.0)[0] == 2.0
+    out = [f(np.array([5.0]), t / 60)[0] for t in range(1, 240)]
+    assert out[0] < 3.0  # smoothed, not jumping
+    assert abs(out[-1] - 5.0) < 1e-3  # settled after 4 s
+    assert np.all(np.diff(out) >= 0)  # no overshoot
+
+
+def test_one_euro_speed_raises_the_cutoff_and_nan_holds():
+    slow, fast = OneEuroFilter(1.0, 0.0), OneEuroFilter(1.0, 5.0)
+    for f in (slow, fast):
+        f(np.zeros(1), 0.0)
+    for t in range(1, 10):
+        a, b = slow(np.array([t * 0.05]), t / 60), fast(np.array([t * 0.05]), t / 60)
+    assert abs(b[0] - 0.45) < abs(a[0] - 0.45)  # the fast-moving value lags less with beta
+    held = fast(np.array([np.nan]), 11 / 60)
+    assert np.isfinite(held[0]) and held[0] == pytest.approx(b[0])
+
+
+@pytest.mark.parametrize("kwargs, match", [({"min_cutoff_hz": 0}, "min_cutoff_hz"), ({"beta": -1}, "beta"),
+                                           ({"derivative_cutoff_hz": float("nan")}, "derivative_cutoff_hz")])
+def test_one_euro_bad_parameters(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        OneEuroFilter(**kwargs)
+
+
+# --------------------------------------------------------------------------------------------
+# The model file
+# --------------------------------------------------------------------------------------------
+
+def test_model_file_round_trips_bit_exactly(tmp_path):
+    model = toy_model()
+    path = tmp_path / "toy.mmtrack"
+    model.save(path)
+    again = TrackerModel.load(path)
+    assert again.to_bytes() == model.to_bytes() == path.read_bytes()
+    assert again.push_back_m == model.push_back_m and again.training == {"toy": True}
+    depth = scene_depth([(-0.2, 0.2, 2.5, 1.75)])
+    a = np.zeros(K.shape + (len(PARTS),), np.float32)
+    b = np.zeros_like(a)
+    model.forest.classify(depth, None, a)
+    again.forest.classify(depth, None, b)
+    assert np.array_equal(a, b)
+    assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind
+
+
+def test_damaged_model_files_give_clear_errors(tmp_path):
+    data = toy_model().to_bytes()
+    cases = {
+        "truncated": data[: len(data) // 2],
+        "header only": data[:10],
+        "other magic": b"NOTMODEL" + data[8:],
+        "flipped byte": data[:-20] + bytes([data[-20] ^ 0xFF]) + data[-19:],
+    }
+    for name, damaged in cases.items():
+        with pytest.raises(ValueError) as error:
+            TrackerModel.from_bytes(damaged, source=name)
+        assert name in str(error.value)
+    # a forest of another version
+    n = int.from_bytes(data[8:12], "little")
+    forest_at = 12 + n
+    other = data[:forest_at + 8] + (99).to_bytes(4, "little") + data[forest_at + 12:]
+    with pytest.raises(ValueError, match="version 99"):
+        TrackerModel.from_bytes(other, source="other version")
+    with pytest.raises(FileNotFoundError, match="no tracker model"):
+        TrackerModel.load(tmp_path / "missing.mmtrack")
+    assert data.startswith(MAGIC)
+
+
+def test_fuzzed_model_bytes_load_only_when_the_change_is_harmless():
+    # the forest is checksummed: a change there always fails; the JSON metadata may absorb a
+    # change (a digit of a push-back) and then the model must still work
+    rng = np.random.default_rng(3)
+    data = toy_model().to_bytes()
+    forest_at = 12 + int.from_bytes(data[8:12], "little")
+    depth = scene_depth([(-0.2, 0.2, 2.5, 1.75)])
+    for _ in range(60):
+        damaged = bytearray(data)
+        where = rng.integers(0, len(data), 2)
+        for i in where:
+            damaged[i] = (damaged[i] + int(rng.integers(1, 256))) % 256
+        try:
+            model = TrackerModel.from_bytes(bytes(damaged), "fuzz")
+        except ValueError as error:
+            assert "fuzz" in str(error)
+            continue
+        assert np.all(where < forest_at)
+        try:
+            BodyTracker(model).track(depth, K, 1)
+        except ValueError as error:  # a proposal parameter the proposer refuses, named
+            assert "params" in str(error)
+
+
+# --------------------------------------------------------------------------------------------
+# The skeleton step
+# --------------------------------------------------------------------------------------------
+
+def test_tracks_keep_their_ids_and_people_get_their_own():
+    tracker = BodyTracker(toy_model())
+    ids = []
+    for k in range(10):
+        x = 0.02 * k  # walking slowly to the right
+        depth = scene_depth([(-1.0 + x, -0.6 + x, 2.5, 1.75), (0.6, 1.0, 3.0, 1.7)])
+        people = tracker.track(depth, K, 1_000_000_000 + k * 33_333_333)
+        assert len(people) == 2
+        ids.append([p.track_id for p in people])
+        for p in people:
+            assert p.joints.shape == (15, 3) and np.isfinite(p.joints).all()
+            assert p.confidence.shape == (15,) and np.all((p.confidence >= 0) & (p.confidence <= 1))
+    assert all(i == ids[0] for i in ids) and len(set(ids[0])) == 2
+    # after a gap longer than forget_after_s, new ids
+    late = tracker.track(scene_depth([(0.6, 1.0, 3.0, 1.7)]), K, 5_000_000_000)
+    assert late[0].track_id not in ids[0]
+
+
+def test_track_checks_its_arguments():
+    tracker = BodyTracker(toy_model())
+    depth = scene_depth([(-0.2, 0.2, 2.5, 1.75)])
+    tracker.track(depth, K, 10)
+    with pytest.raises(ValueError, match="timestamp_ns: expected times that increase"):
+        tracker.track(depth, K, 10)
+    with pytest.raises(TypeError, match="timestamp_ns"):
+        tracker.track(depth, K, 1.5)
+    with pytest.raises(TypeError, match="intrinsics"):
+        tracker.track(depth, (1, 2, 3), 20)
+    with pytest.raises(ValueError, match="depth_m: expected shape"):
+        tracker.track(depth[:100], K, 30)
+    tracker.reset()
+    tracker.track(depth, K, 5)  # a new stream may start anywhere
+    with pytest.raises(ValueError, match="min_confidence"):
+        BodyTracker(toy_model(), min_confidence=2)
+
+
+def test_joint_names_are_public():
+    assert mm.JOINT_NAMES == JOINTS and len(mm.JOINT_NAMES) == 15
+
+
+# --------------------------------------------------------------------------------------------
+# Mirroring and the measures
+# --------------------------------------------------------------------------------------------
+
+def test_mirroring_swaps_sides_and_undoes_itself():
+    assert np.array_equal(MIRRORED_PARTS[MIRRORED_PARTS], np.arange(len(PARTS)))
+    assert PARTS[MIRRORED_PARTS[PARTS.index("left_hand")]] == "right_hand"
+    assert PARTS[MIRRORED_PARTS[PARTS.index("head_upper_left")]] == "head_upper_right"
+    assert JOINTS[MIRRORED_JOINTS[JOINTS.index("left_knee")]] == "right_knee"
+    rng = np.random.default_rng(1)
+    depth = rng.random(K.shape).astype(np.float32)
+    labels = rng.integers(0, len(PARTS), K.shape).astype(np.uint8)
+    joints = rng.normal(size=(15, 3)) + [0, 0, 3]
+    visible = rng.random(15) > 0.5
+    once = _mirror(depth, labels, joints, visible, K)
+    twice = _mirror(*once, K)
+    assert np.array_equal(twice[0], depth) and np.array_equal(twice[1], labels)
+    assert np.allclose(twice[2], joints) and np.array_equal(twice[3], visible)
+    # a joint projects to the mirrored pixel
+    u = K.project(joints[:1])[0, 0]
+    u_mirrored = K.project(once[2][MIRRORED_JOINTS[:1]])[0, 0]
+    assert u_mirrored == pytest.approx(K.width - 1 - u)
+
+
+def test_average_precision():
+    assert average_precision(np.array([0.9, 0.8]), np.array([True, True]), 2) == pytest.approx(1.0)
+    assert average_precision(np.array([0.9, 0.8]), np.array([False, True]), 1) == pytest.approx(0.5)
+    assert average_precision(np.array([0.9, 0.8]), np.array([True, False]), 2) == pytest.approx(0.5)
+    assert average_precision(np.array([]), np.array([], bool), 0) == 0.0
