@@ -112,6 +112,14 @@ def test_cli_synth(tmp_path):
     assert bad.returncode == 2 and "scenario: expected one of" in bad.stderr
     missing = run_cli("synth", "group", "--out", str(tmp_path), "--body-assets", str(tmp_path / "nowhere"))
     assert missing.returncode == 2 and "--body-assets" in missing.stderr
+    rate = run_cli("synth", "group", "--out", str(tmp_path), "--rate", "-3")
+    assert rate.returncode == 2 and "--rate: expected" in rate.stderr
+    amplitude = run_cli("synth", "paper-table1", "--out", str(tmp_path / "nan"), "--amplitude", "nan")
+    assert amplitude.returncode == 2 and "--amplitude: expected" in amplitude.stderr
+    assert not (tmp_path / "nan").exists()  # nothing written for a refused run
+    (tmp_path / "wrote.txt").write_text("x")
+    onto_a_file = run_cli("synth", "paper-table1", "--out", str(tmp_path / "wrote.txt"), "--seconds", "0.1")
+    assert onto_a_file.returncode == 2 and "Traceback" not in onto_a_file.stderr
 
 
 @pytest.mark.parametrize("name", ["face-to-face", "paper-table1"])

@@ -1,4 +1,4 @@
-// nanobind glue for mutualmocap::MeshRenderer; the Python wrapper is mutualmocap/synth/render.py.
+// nanobind glue for mutualmocap::MeshRenderer; the Python wrapper is mutualmocap/synth/mesh_renderer.py.
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/optional.h>

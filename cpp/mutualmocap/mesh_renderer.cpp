@@ -5,6 +5,7 @@
 #include <limits>
 #include <sstream>
 #include <stdexcept>
+#include <string>
 
 namespace mutualmocap {
 
@@ -40,13 +41,24 @@ MeshRenderer::MeshRenderer(const Intrinsics& camera) : camera_(camera) {
     ids_.assign(pixels, 0);
 }
 
+std::unique_lock<std::mutex> MeshRenderer::claim(const char* what) const {
+    std::unique_lock<std::mutex> busy(busy_, std::try_to_lock);
+    if (!busy.owns_lock()) {
+        throw std::logic_error(std::string("MeshRenderer.") + what +
+                               ": the renderer is in use by another thread; use one renderer per thread");
+    }
+    return busy;
+}
+
 void MeshRenderer::clear() {
+    const auto busy = claim("clear");
     std::fill(depth_.begin(), depth_.end(), kInfinity);
     std::fill(labels_.begin(), labels_.end(), std::uint8_t{0});
     std::fill(ids_.begin(), ids_.end(), std::uint8_t{0});
 }
 
 void MeshRenderer::read(float* depth_m, std::uint8_t* labels, std::uint8_t* object_ids) const {
+    const auto busy = claim("read");
     const std::size_t pixels = depth_.size();
     if (depth_m != nullptr) {
         for (std::size_t p = 0; p < pixels; ++p) {
@@ -95,9 +107,15 @@ struct Planes {
 
 void MeshRenderer::draw(const MeshView& mesh, const Matrix4& camera_from_mesh,
                         std::uint8_t object_id) {
+    const auto busy = claim("draw");
     validate_rigid(camera_from_mesh, "camera_from_mesh");
     if (mesh.vertex_count < 0 || mesh.triangle_count < 0) {
         throw std::invalid_argument("mesh: expected non-negative vertex and triangle counts");
+    }
+    // 3 * count indexes the flat arrays as int: keep it from overflowing
+    if (mesh.vertex_count > std::numeric_limits<int>::max() / 3 ||
+        mesh.triangle_count > std::numeric_limits<int>::max() / 3) {
+        throw std::invalid_argument("mesh: expected fewer than 715 million vertices and triangles");
     }
     if ((mesh.vertex_count > 0 && mesh.vertices == nullptr) ||
         (mesh.triangle_count > 0 && mesh.triangles == nullptr)) {

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <mutex>
 #include <vector>
 
 #include "mutualmocap/intrinsics.hpp"
@@ -67,7 +68,12 @@ private:
                        std::uint8_t object_id, bool cull_back_faces);
     void clip_and_draw(const ClipVertex (&triangle)[3], std::uint8_t object_id, bool cull_back_faces);
 
+    // A renderer belongs to one thread at a time (the glue releases the GIL while drawing);
+    // a second thread gets a clear error instead of a race on the buffers.
+    std::unique_lock<std::mutex> claim(const char* what) const;
+
     Intrinsics camera_;
+    mutable std::mutex busy_;
     std::vector<float> depth_;  // +inf = nothing
     std::vector<std::uint8_t> labels_;
     std::vector<std::uint8_t> ids_;

@@ -226,10 +226,13 @@ def _synth(args) -> int:
 
     if args.body_assets is not None and not args.body_assets.is_dir():
         raise FileNotFoundError(f"--body-assets: expected a MakeHuman assets folder, {args.body_assets} is not a folder")
-    scenario = build_scenario(args.scenario, seconds=args.seconds, seed=args.seed, sensor=args.sensor,
-                              frame_rate_hz=args.rate, body_assets=args.body_assets, mocap=args.mocap,
-                              head_traces=args.head_traces, head_trace_strength=args.head_trace_strength,
-                              axis=args.axis, amplitude_deg=args.amplitude)
+    try:
+        scenario = build_scenario(args.scenario, seconds=args.seconds, seed=args.seed, sensor=args.sensor,
+                                  frame_rate_hz=args.rate, body_assets=args.body_assets, mocap=args.mocap,
+                                  head_traces=args.head_traces, head_trace_strength=args.head_trace_strength,
+                                  axis=args.axis, amplitude_deg=args.amplitude)
+    except ValueError as error:  # name the flag, not the Python parameter
+        raise ValueError(_flag_names(str(error), _SYNTH_FLAGS)) from None
     progress = _Progress(f"synth {args.scenario}")
     start = time.perf_counter()
     paths = write_scenario(scenario, args.out, seed=args.seed, progress=progress)
@@ -291,6 +294,17 @@ def _train(args) -> int:
     print(f"wrote {args.out} ({args.out.stat().st_size / 1e6:.1f} MB, {model.forest.node_count} nodes) "
           f"in {model.training['seconds']:.0f} s")
     return 0
+
+
+_SYNTH_FLAGS = {"frame_rate_hz": "--rate", "seconds": "--seconds", "amplitude_deg": "--amplitude",
+                "seed": "--seed", "strength": "--head-trace-strength", "sensor": "--sensor", "axis": "--axis",
+                "scenario": "scenario"}
+
+
+def _flag_names(message: str, flags: dict[str, str]) -> str:
+    """``message`` with a leading ``parameter:`` replaced by its command-line flag."""
+    name, colon, rest = message.partition(":")
+    return flags[name] + colon + rest if colon and name in flags else message
 
 
 class _Progress:

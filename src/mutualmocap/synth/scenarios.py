@@ -212,18 +212,23 @@ def build_scenario(name: str, *, seconds: float = 10.0, seed: int = 0, sensor: s
                   [4.0 - size[0], 0.0, along])[wall]
             room.add(Box(lo, np.array(lo) + size, tuple(int(c) for c in rng.integers(60, 230, 3))))
         parameters = {"users": users, "distance_m": distance}
-    parameters.update({"mocap": None if mocap is None else str(mocap),
+    parameters.update({"seed": seed, "seconds": seconds, "frame_rate_hz": rate,
+                       "body_assets": None if body_assets is None else str(body_assets),
+                       "mocap": None if mocap is None else str(mocap),
                        "head_traces": None if head_traces is None else str(head_traces)})
     return Scenario(name, rate, timestamps, performers, nodes, room, parameters)
 
 
-def write_scenario(scenario: Scenario, out_dir: str | Path, *, seed: int = 0,
+def write_scenario(scenario: Scenario, out_dir: str | Path, *, seed: int | None = None,
                    progress: Callable[[int, int], None] | None = None) -> list[Path]:
     """Renders every camera of ``scenario`` and writes one recording per camera into ``out_dir``
-    (created; files ``<node_id>.mcap``). ``progress(done, total)`` is called after each frame.
-    Returns the recordings' paths."""
+    (created; files ``<node_id>.mcap``). ``seed`` draws the sensor noise (None: the scenario's
+    own seed). ``progress(done, total)`` is called after each frame. Returns the recordings'
+    paths."""
     from ..io.recording import RecordingWriter  # I/O only here: the rest of the module does none
 
+    if seed is None:
+        seed = int(scenario.parameters.get("seed", 0))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     room_vertices, room_triangles = scene_boxes_mesh(scenario.room)

@@ -8,8 +8,8 @@ normal deviates are Irwin–Hall sums of four uniforms, whose tails end at ±3.5
 disparity between a projected dot pattern and the IR camera, ``d = f·b / z``.
 
 - *Quantisation*: disparity is resolved to 1/8 pixel at the 640-wide IR image (f ≈ 580 px,
-  b = 7.5 cm), so depth comes in steps Δz = z²·(1/8)/(f·b) that grow with z² (≈ 1.2 cm at 2 m,
-  2.8 cm at 3 m; Khoshelham & Elberink 2012, "Accuracy and resolution of Kinect depth data").
+  b = 7.5 cm), so depth comes in steps Δz = z²·(1/8)/(f·b) that grow with z² (≈ 1.1 cm at 2 m,
+  2.6 cm at 3 m; Khoshelham & Elberink 2012, "Accuracy and resolution of Kinect depth data").
 - *Noise*: axial σ_z(z, θ) = 1.2 mm + 1.9 mm·(z − 0.4 m)² / m² + 0.1 mm·θ²/(√z·(π/2 − θ)²) and
   lateral σ = 0.8 px + 0.035·θ/(π/2 − θ) px, θ the angle between the ray and the surface normal
   (Nguyen, Izadi & Lovell 2012, "Modeling Kinect sensor noise for improved 3D reconstruction").
@@ -19,7 +19,10 @@ disparity between a projected dot pattern and the IR camera, ``d = f·b / z``.
   background just left of a nearer object gets no dots and no depth: a point is dropped when a
   nearer point hides it from the projector (a band f·b·(1/z_near − 1/z_far) pixels wide).
 - *Dropouts*: at grazing angles (none below 70°, all beyond 85°), at depth discontinuities
-  (half of the pixels beside a jump), and outside the range [min, max].
+  (half of the pixels beside a jump), and outside the range [min, max]. A pixel beside a
+  hole (a neighbour without depth) has no surface slope to measure and counts as grazing, so
+  it is always dropped: every hole grows by one pixel, as real sensors' holes do (and noising
+  an already noised image erodes it again).
 
 **Time of flight** (Azure Kinect NFOV, Kinect v2): depth from the phase of modulated light.
 
