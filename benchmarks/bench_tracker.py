@@ -37,7 +37,7 @@ import mutualmocap as mm  # noqa: E402
 from mutualmocap.tracking import BodyTracker, PersonSegmenter  # noqa: E402
 from mutualmocap.tracking.evaluation import evaluate  # noqa: E402
 from mutualmocap.tracking.labelled_images import CameraRange  # noqa: E402
-from mutualmocap.tracking.training import test_images  # noqa: E402
+from mutualmocap.tracking.training import held_out_images  # noqa: E402
 
 ANGLES = (0, 10, 30, 60, 90)
 
@@ -63,14 +63,14 @@ def main() -> int:
         models["augmented"] = BodyTracker(args.augmented_model, smoothing=False)
     result: dict = {"sensor": "xtion-pro-live", "intrinsics": K.as_tuple(), "model": models["shipped"].model.training}
 
-    level = test_images(args.images, mocap_dirs=mocap, body_assets=assets, keep_full=True)
+    level = held_out_images(args.images, mocap_dirs=mocap, body_assets=assets, keep_full=True)
     result["level"] = {name: evaluate(t, level, K) for name, t in models.items()}
     curve: dict = {}
     for axis in ("roll_deg", "pitch_deg"):
         for angle in ANGLES:
             cameras = (CameraRange(pitch_deg=0.0, roll_deg=float(angle), exact=True) if axis == "roll_deg"
                        else CameraRange(pitch_deg=float(angle), roll_deg=0.0, exact=True, aim=True))
-            images = test_images(args.curve_images, mocap_dirs=mocap, body_assets=assets, seed=100 + angle,
+            images = held_out_images(args.curve_images, mocap_dirs=mocap, body_assets=assets, seed=100 + angle,
                                  cameras=cameras)
             for name, tracker in models.items():
                 m = evaluate(tracker, images, K)

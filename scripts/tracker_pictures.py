@@ -21,7 +21,7 @@ from mutualmocap.io.images import colourise_depth, write_rgb_png
 from mutualmocap.parts import PARTS
 from mutualmocap.skeleton import JOINT_INDEX
 from mutualmocap.tracking import BONES, BodyTracker
-from mutualmocap.tracking.training import test_images
+from mutualmocap.tracking.training import held_out_images
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from body_picture import label_colours  # noqa: E402
@@ -52,7 +52,7 @@ def main() -> int:
     parser.add_argument("--out-dir", type=Path, default=Path("docs/images"))
     args = parser.parse_args()
     K = mm.sensor_profile("xtion-pro-live").intrinsics
-    images = test_images(args.count, mocap_dirs=[args.data / "mocap" / "cmu", args.data / "mocap" / "cmu131"],
+    images = held_out_images(args.count, mocap_dirs=[args.data / "mocap" / "cmu", args.data / "mocap" / "cmu131"],
                          body_assets=args.data / "bodymodel" / "makehuman", seed=21, keep_full=True)
     tracker = BodyTracker(args.model, smoothing=False)
     colours = label_colours()

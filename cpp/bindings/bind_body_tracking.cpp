@@ -48,18 +48,22 @@ void bind_body_tracking(nb::module_& m) {
              [](PersonSegmenter* self, double fx, double fy, double cx, double cy, int width, int height,
                 float floor_margin_m, float max_range_m, float step_m, float step_per_m2, float min_area_m2,
                 float min_height_m, float max_height_m, float max_width_m, float min_top_above_floor_m,
-                float min_floor_width_m) {
+                float min_floor_width_m, float min_piece_area_m2, float merge_gap_m, float merge_distance_m) {
                  mutualmocap::SegmentationParams p;
                  p.floor_margin_m = floor_margin_m; p.max_range_m = max_range_m; p.step_m = step_m;
                  p.step_per_m2 = step_per_m2; p.min_area_m2 = min_area_m2; p.min_height_m = min_height_m;
                  p.max_height_m = max_height_m; p.max_width_m = max_width_m;
                  p.min_top_above_floor_m = min_top_above_floor_m;
                  p.min_floor_width_m = min_floor_width_m;
+                 p.min_piece_area_m2 = min_piece_area_m2;
+                 p.merge_gap_m = merge_gap_m;
+                 p.merge_distance_m = merge_distance_m;
                  new (self) PersonSegmenter(intrinsics_of(fx, fy, cx, cy, width, height), p);
              },
              "fx"_a, "fy"_a, "cx"_a, "cy"_a, "width"_a, "height"_a, "floor_margin_m"_a, "max_range_m"_a, "step_m"_a,
              "step_per_m2"_a, "min_area_m2"_a, "min_height_m"_a, "max_height_m"_a, "max_width_m"_a,
-             "min_top_above_floor_m"_a, "min_floor_width_m"_a)
+             "min_top_above_floor_m"_a, "min_floor_width_m"_a, "min_piece_area_m2"_a, "merge_gap_m"_a,
+             "merge_distance_m"_a)
         // Writes the label image; returns (floor_found, floor_y_m, segments) where each row of
         // segments (at most 255 rows, of a (255, 16) buffer) is id, pixels, area_m2,
         // centroid xyz, low xyz, high xyz, x0, y0, x1, y1.
@@ -89,18 +93,18 @@ void bind_body_tracking(nb::module_& m) {
     nb::class_<JointProposer>(m, "JointProposer")
         .def("__init__",
              [](JointProposer* self, const mutualmocap::BodyPartForest& forest, std::vector<int> part_to_joint,
-                std::vector<float> push_back_m, double fx, double fy, double cx, double cy, int width, int height,
-                int stride, float min_probability, float bandwidth_m, int max_points, int seeds, int iterations,
-                float full_confidence_area_m2) {
+                std::vector<float> push_back_m, std::vector<float> bandwidth_m, double fx, double fy, double cx,
+                double cy, int width, int height, int stride, float min_probability, int max_points, int seeds,
+                int iterations, float full_confidence_area_m2) {
                  mutualmocap::JointProposalParams p;
-                 p.stride = stride; p.min_probability = min_probability; p.bandwidth_m = bandwidth_m;
+                 p.stride = stride; p.min_probability = min_probability;
                  p.max_points = max_points; p.seeds = seeds; p.iterations = iterations;
                  p.full_confidence_area_m2 = full_confidence_area_m2;
                  new (self) JointProposer(forest, std::move(part_to_joint), std::move(push_back_m),
-                                          intrinsics_of(fx, fy, cx, cy, width, height), p);
+                                          std::move(bandwidth_m), intrinsics_of(fx, fy, cx, cy, width, height), p);
              },
-             "forest"_a, "part_to_joint"_a, "push_back_m"_a, "fx"_a, "fy"_a, "cx"_a, "cy"_a, "width"_a, "height"_a,
-             "stride"_a, "min_probability"_a, "bandwidth_m"_a, "max_points"_a, "seeds"_a, "iterations"_a,
+             "forest"_a, "part_to_joint"_a, "push_back_m"_a, "bandwidth_m"_a, "fx"_a, "fy"_a, "cx"_a, "cy"_a,
+             "width"_a, "height"_a, "stride"_a, "min_probability"_a, "max_points"_a, "seeds"_a, "iterations"_a,
              "full_confidence_area_m2"_a)
         .def_prop_ro("joint_count", &JointProposer::joint_count)
         .def("propose",

@@ -96,7 +96,11 @@ std::uint32_t crc32(const std::uint8_t* data, std::size_t size) {
 }
 
 constexpr char kMagic[8] = {'M', 'M', 'F', 'O', 'R', 'E', 'S', 'T'};
-constexpr std::uint32_t kVersion = 2;  // 2: leaf probabilities stored as bytes (q / 255)
+// 2: leaf probabilities as bytes (q / 255); 3: leaf nodes in 5 bytes and leaf distributions
+// sparse (only the classes with q > 0), about half the size of 2.
+constexpr std::uint32_t kVersion = 3;
+constexpr std::uint8_t kInternalNode = 0;
+constexpr std::uint8_t kLeafNode = 1;
 
 template <typename T>
 void put(std::vector<std::uint8_t>& out, const T& value) {
@@ -302,13 +306,32 @@ std::vector<std::uint8_t> BodyPartForest::serialize() const {
     put(out, static_cast<std::uint32_t>(classes_));
     put(out, static_cast<std::uint32_t>(roots_.size()));
     put(out, static_cast<std::uint32_t>(nodes_.size()));
-    put(out, static_cast<std::uint32_t>(distributions_.size() / std::max(classes_, 1)));
+    const std::size_t leaves = distributions_.size() / static_cast<std::size_t>(std::max(classes_, 1));
+    put(out, static_cast<std::uint32_t>(leaves));
     for (const std::int32_t r : roots_) put(out, r);
     for (const Node& n : nodes_) {
+        if (n.left < 0) {  // a leaf: its offsets and threshold are unused (zero)
+            out.push_back(kLeafNode);
+            put(out, static_cast<std::uint32_t>(-static_cast<std::int64_t>(n.left) - 1));
+            continue;
+        }
+        out.push_back(kInternalNode);
         put(out, n.u[0]); put(out, n.u[1]); put(out, n.v[0]); put(out, n.v[1]);
         put(out, n.threshold); put(out, n.left); put(out, n.right);
     }
-    for (const float p : distributions_) out.push_back(static_cast<std::uint8_t>(std::lround(p * 255.0f)));
+    for (std::size_t leaf = 0; leaf < leaves; ++leaf) {
+        const float* p = distributions_.data() + leaf * static_cast<std::size_t>(classes_);
+        std::uint8_t count = 0;
+        for (int c = 0; c < classes_; ++c) count += std::lround(p[c] * 255.0f) > 0 ? 1 : 0;
+        out.push_back(count);
+        for (int c = 0; c < classes_; ++c) {
+            const long q = std::lround(p[c] * 255.0f);
+            if (q > 0) {
+                out.push_back(static_cast<std::uint8_t>(c));
+                out.push_back(static_cast<std::uint8_t>(q));
+            }
+        }
+    }
     put(out, crc32(out.data(), out.size()));
     return out;
 }
@@ -325,32 +348,59 @@ BodyPartForest BodyPartForest::deserialize(const std::uint8_t* data, std::size_t
     std::size_t at = 8;
     const auto version = get<std::uint32_t>(data, at);
     if (version != kVersion) fail("it is version " + std::to_string(version));
+    std::uint32_t stored;
+    std::memcpy(&stored, data + size - 4, 4);
+    if (crc32(data, size - 4) != stored) fail("its checksum does not match (truncated or damaged)");
     const auto classes = get<std::uint32_t>(data, at);
     const auto trees = get<std::uint32_t>(data, at);
     const auto nodes = get<std::uint32_t>(data, at);
     const auto leaves = get<std::uint32_t>(data, at);
-    const std::uint64_t expected = header + 4ull * trees + 28ull * nodes + 1ull * leaves * classes + 4;
-    if (classes < 2 || classes > 255 || trees == 0 || nodes == 0) fail("its counts are inconsistent");
-    if (expected != size) {
-        fail("it holds " + std::to_string(size) + " bytes, its header says " + std::to_string(expected) +
-             " (truncated or damaged)");
+    const std::size_t end = size - 4;
+    // the smallest possible body: roots, 5 bytes a node, 1 byte a leaf
+    if (classes < 2 || classes > 255 || trees == 0 || nodes == 0 || leaves == 0 ||
+        header + 4ull * trees + 5ull * nodes + 1ull * leaves > end) {
+        fail("its counts are inconsistent with its size");
     }
-    std::uint32_t stored;
-    std::memcpy(&stored, data + size - 4, 4);
-    if (crc32(data, size - 4) != stored) fail("its checksum does not match (damaged)");
+    auto need = [&](std::size_t bytes) {
+        if (at + bytes > end) fail("it ends early (truncated or damaged)");
+    };
     BodyPartForest forest;
     forest.classes_ = static_cast<int>(classes);
     for (std::uint32_t t = 0; t < trees; ++t) forest.roots_.push_back(get<std::int32_t>(data, at));
     forest.nodes_.resize(nodes);
     for (Node& n : forest.nodes_) {
-        n.u[0] = get<float>(data, at); n.u[1] = get<float>(data, at);
-        n.v[0] = get<float>(data, at); n.v[1] = get<float>(data, at);
-        n.threshold = get<float>(data, at);
-        n.left = get<std::int32_t>(data, at);
-        n.right = get<std::int32_t>(data, at);
+        need(1);
+        const std::uint8_t kind = data[at++];
+        if (kind == kLeafNode) {
+            need(4);
+            const auto leaf = get<std::uint32_t>(data, at);
+            if (leaf >= leaves) fail("a leaf is out of range");
+            n.left = n.right = -static_cast<std::int32_t>(leaf) - 1;
+        } else if (kind == kInternalNode) {
+            need(28);
+            n.u[0] = get<float>(data, at); n.u[1] = get<float>(data, at);
+            n.v[0] = get<float>(data, at); n.v[1] = get<float>(data, at);
+            n.threshold = get<float>(data, at);
+            n.left = get<std::int32_t>(data, at);
+            n.right = get<std::int32_t>(data, at);
+        } else {
+            fail("a node has an unknown kind " + std::to_string(kind));
+        }
     }
-    forest.distributions_.resize(static_cast<std::size_t>(leaves) * classes);
-    for (float& p : forest.distributions_) p = static_cast<float>(data[at++] / 255.0);
+    forest.distributions_.assign(static_cast<std::size_t>(leaves) * classes, 0.0f);
+    for (std::uint32_t leaf = 0; leaf < leaves; ++leaf) {
+        need(1);
+        const std::uint8_t count = data[at++];
+        need(2ull * count);
+        float* p = forest.distributions_.data() + static_cast<std::size_t>(leaf) * classes;
+        for (std::uint8_t k = 0; k < count; ++k) {
+            const std::uint8_t c = data[at++];
+            const std::uint8_t q = data[at++];
+            if (c >= classes) fail("a leaf names a class out of range");
+            p[c] = static_cast<float>(q / 255.0);
+        }
+    }
+    if (at != end) fail("it holds " + std::to_string(end - at) + " bytes more than its counts say");
     for (const std::int32_t r : forest.roots_) {
         if (r < 0 || static_cast<std::uint32_t>(r) >= nodes) fail("a tree's root is out of range");
     }
@@ -362,8 +412,6 @@ BodyPartForest BodyPartForest::deserialize(const std::uint8_t* data, std::size_t
                 static_cast<std::uint32_t>(n.left) <= i || static_cast<std::uint32_t>(n.right) <= i) {
                 fail("a node's children are out of range");
             }
-        } else if (static_cast<std::uint32_t>(-static_cast<std::int64_t>(n.left) - 1) >= leaves) {
-            fail("a leaf is out of range");
         }
     }
     return forest;

@@ -10,10 +10,12 @@
 namespace mutualmocap {
 
 JointProposer::JointProposer(BodyPartForest forest, std::vector<int> part_to_joint, std::vector<float> push_back_m,
-                             const Intrinsics& intrinsics, const JointProposalParams& params)
+                             std::vector<float> bandwidth_m, const Intrinsics& intrinsics,
+                             const JointProposalParams& params)
     : forest_(std::move(forest)),
       part_to_joint_(std::move(part_to_joint)),
       push_back_m_(std::move(push_back_m)),
+      bandwidth_m_(std::move(bandwidth_m)),
       k_(intrinsics),
       params_(params) {
     k_.validate("intrinsics");
@@ -35,11 +37,17 @@ JointProposer::JointProposer(BodyPartForest forest, std::vector<int> part_to_joi
             throw std::invalid_argument("push_back_m: expected finite values within 0.5 m");
         }
     }
-    if (params_.stride < 1 || params_.stride > 16 || !(params_.min_probability >= 0.0f) ||
-        !(params_.bandwidth_m > 0.0f) || params_.max_points < 1 || params_.seeds < 1 || params_.iterations < 1 ||
-        !(params_.full_confidence_area_m2 > 0.0f)) {
+    if (bandwidth_m_.size() != push_back_m_.size()) {
+        throw std::invalid_argument("bandwidth_m: expected one value per joint (" + std::to_string(joints) +
+                                    "), got " + std::to_string(bandwidth_m_.size()));
+    }
+    for (const float b : bandwidth_m_) {
+        if (!(b >= 0.005f && b <= 1.0f)) throw std::invalid_argument("bandwidth_m: expected values in [0.005, 1] m");
+    }
+    if (params_.stride < 1 || params_.stride > 16 || !(params_.min_probability >= 0.0f) || params_.max_points < 1 ||
+        params_.seeds < 1 || params_.iterations < 1 || !(params_.full_confidence_area_m2 > 0.0f)) {
         throw std::invalid_argument(
-            "params: expected stride 1..16, min_probability >= 0, bandwidth_m > 0, positive counts and area");
+            "params: expected stride 1..16, min_probability >= 0, positive counts and area");
     }
     person_depth_.assign(static_cast<std::size_t>(k_.width) * k_.height, 0.0f);
     probabilities_.resize(static_cast<std::size_t>(forest_.classes()));
@@ -93,11 +101,11 @@ void JointProposer::propose(const float* depth, const std::uint8_t* labels, std:
                   person_depth_.begin() + static_cast<std::ptrdiff_t>(y) * w + x1 + 1, 0.0f);
     }
 
-    const float inv_b2 = 1.0f / (params_.bandwidth_m * params_.bandwidth_m);
     const float nan = std::numeric_limits<float>::quiet_NaN();
     for (std::size_t j = 0; j < votes_.size(); ++j) {
         std::vector<Vote>& votes = votes_[j];
         float* out = joints + 3 * j;
+        const float inv_b2 = 1.0f / (bandwidth_m_[j] * bandwidth_m_[j]);
         if (votes.empty()) {
             out[0] = out[1] = out[2] = nan;
             confidence[j] = 0.0f;

@@ -17,7 +17,6 @@ namespace mutualmocap {
 struct JointProposalParams {
     int stride = 2;                      // classify every stride-th pixel in x and y
     float min_probability = 0.1f;        // a pixel votes for a joint from this summed probability
-    float bandwidth_m = 0.06f;           // Gaussian mean-shift kernel exp(-|d|^2 / b^2)
     int max_points = 300;                // mean shift runs on at most this many votes per joint
     int seeds = 4;                       // starts: the weighted mean and the heaviest votes
     int iterations = 12;
@@ -27,9 +26,10 @@ struct JointProposalParams {
 class JointProposer {
 public:
     // part_to_joint: per forest class, the joint it votes for (-1: none, e.g. the background);
-    // push_back_m: per joint, metres added along the viewing ray.
+    // push_back_m: per joint, metres added along the viewing ray; bandwidth_m: per joint, the
+    // Gaussian mean-shift kernel's b in exp(-|d|^2 / b^2).
     JointProposer(BodyPartForest forest, std::vector<int> part_to_joint, std::vector<float> push_back_m,
-                  const Intrinsics& intrinsics, const JointProposalParams& params);
+                  std::vector<float> bandwidth_m, const Intrinsics& intrinsics, const JointProposalParams& params);
 
     int joint_count() const { return static_cast<int>(push_back_m_.size()); }
     const BodyPartForest& forest() const { return forest_; }
@@ -50,6 +50,7 @@ private:
     BodyPartForest forest_;
     std::vector<int> part_to_joint_;
     std::vector<float> push_back_m_;
+    std::vector<float> bandwidth_m_;
     Intrinsics k_;
     JointProposalParams params_;
     std::vector<float> person_depth_;            // the person alone, zero elsewhere

@@ -21,7 +21,8 @@ PersonSegmenter::PersonSegmenter(const Intrinsics& intrinsics, const Segmentatio
     if (!(p.floor_margin_m >= 0.0f) || !(p.min_floor_share > 0.0f && p.min_floor_share <= 1.0f) ||
         !(p.max_range_m > 0.0f) || !(p.step_m > 0.0f) || !(p.step_per_m2 >= 0.0f) || !(p.min_area_m2 >= 0.0f) ||
         !(p.min_height_m >= 0.0f) || !(p.max_height_m > p.min_height_m) || !(p.max_width_m > 0.0f) ||
-        !(p.min_top_above_floor_m >= 0.0f) || !(p.min_floor_width_m >= 0.0f)) {
+        !(p.min_top_above_floor_m >= 0.0f) || !(p.min_floor_width_m >= 0.0f) ||
+        !(p.min_piece_area_m2 >= 0.0f) || !(p.merge_gap_m >= 0.0f) || !(p.merge_distance_m >= 0.0f)) {
         throw std::invalid_argument(
             "params: expected non-negative margins and sizes, a floor share in (0, 1] and max_height_m > min_height_m");
     }
@@ -88,15 +89,21 @@ Segmentation PersonSegmenter::segment(const float* depth, std::uint8_t* labels) 
         const bool floor = result.floor_found && height_of(y, d) > floor_cut;
         component_[p] = valid(d) && !floor ? -1 : -2;
     }
-    std::vector<PersonSegment> found;
-    std::vector<std::int32_t> found_component;
+    // The pieces: components big enough to matter (speckles of noise are dropped).
+    struct Piece {
+        PersonSegment s;
+        double sum[3] = {0, 0, 0};
+        std::int32_t component = 0;
+        std::size_t group = 0;
+    };
+    std::vector<Piece> pieces;
     std::int32_t next = 0;
     for (std::size_t seed = 0; seed < n; ++seed) {
         if (component_[seed] != -1) continue;
-        PersonSegment s;
+        Piece piece;
+        PersonSegment& s = piece.s;
         s.x0 = w; s.y0 = h; s.x1 = -1; s.y1 = -1;
         for (int a = 0; a < 3; ++a) { s.low[a] = 1e30f; s.high[a] = -1e30f; }
-        double sum[3] = {0, 0, 0};
         stack_.clear();
         stack_.push_back(static_cast<std::int32_t>(seed));
         component_[seed] = next;
@@ -109,7 +116,7 @@ Segmentation PersonSegmenter::segment(const float* depth, std::uint8_t* labels) 
             for (int a = 0; a < 3; ++a) {
                 s.low[a] = std::min(s.low[a], point[a]);
                 s.high[a] = std::max(s.high[a], point[a]);
-                sum[a] += point[a];
+                piece.sum[a] += point[a];
             }
             ++s.pixels;
             s.area_m2 += (d / fx) * (d / fy);
@@ -125,7 +132,63 @@ Segmentation PersonSegmenter::segment(const float* depth, std::uint8_t* labels) 
                 stack_.push_back(q);
             }
         }
-        for (int a = 0; a < 3; ++a) s.centroid[a] = static_cast<float>(sum[a] / s.pixels);
+        if (s.area_m2 >= params_.min_piece_area_m2) {
+            piece.component = next;
+            pieces.push_back(piece);
+        }
+        ++next;
+    }
+
+    // A person at a depth jump (an arm across the body, a turned torso) falls into pieces:
+    // pieces whose floor footprints (x, z boxes, grown by merge_gap_m) touch and whose
+    // footprint centres lie within merge_distance_m are one body. Union-find over the pieces.
+    std::vector<std::size_t> parent(pieces.size());
+    for (std::size_t i = 0; i < parent.size(); ++i) parent[i] = i;
+    auto root = [&](std::size_t i) {
+        while (parent[i] != i) i = parent[i] = parent[parent[i]];
+        return i;
+    };
+    const float gap = params_.merge_gap_m;
+    for (std::size_t i = 0; i < pieces.size(); ++i) {
+        const Piece& a = pieces[i];
+        for (std::size_t j = i + 1; j < pieces.size(); ++j) {
+            const Piece& b = pieces[j];
+            const bool touch = a.s.low[0] - gap <= b.s.high[0] && b.s.low[0] - gap <= a.s.high[0] &&
+                               a.s.low[2] - gap <= b.s.high[2] && b.s.low[2] - gap <= a.s.high[2];
+            const double dx = a.sum[0] / a.s.pixels - b.sum[0] / b.s.pixels;
+            const double dz = a.sum[2] / a.s.pixels - b.sum[2] / b.s.pixels;
+            if (touch && dx * dx + dz * dz <= static_cast<double>(params_.merge_distance_m) * params_.merge_distance_m) {
+                parent[root(j)] = root(i);
+            }
+        }
+    }
+    std::vector<Piece> groups;   // merged statistics, one per root
+    std::vector<std::size_t> group_of_root(pieces.size(), static_cast<std::size_t>(-1));
+    for (std::size_t i = 0; i < pieces.size(); ++i) {
+        const std::size_t r = root(i);
+        if (group_of_root[r] == static_cast<std::size_t>(-1)) {
+            group_of_root[r] = groups.size();
+            groups.push_back(pieces[i]);
+        } else {
+            Piece& g = groups[group_of_root[r]];
+            const PersonSegment& s = pieces[i].s;
+            for (int a = 0; a < 3; ++a) {
+                g.s.low[a] = std::min(g.s.low[a], s.low[a]);
+                g.s.high[a] = std::max(g.s.high[a], s.high[a]);
+                g.sum[a] += pieces[i].sum[a];
+            }
+            g.s.pixels += s.pixels;
+            g.s.area_m2 += s.area_m2;
+            g.s.x0 = std::min(g.s.x0, s.x0); g.s.x1 = std::max(g.s.x1, s.x1);
+            g.s.y0 = std::min(g.s.y0, s.y0); g.s.y1 = std::max(g.s.y1, s.y1);
+        }
+        pieces[i].group = group_of_root[r];
+    }
+    std::vector<PersonSegment> found;
+    std::vector<std::size_t> found_group;
+    for (std::size_t g = 0; g < groups.size(); ++g) {
+        PersonSegment s = groups[g].s;
+        for (int a = 0; a < 3; ++a) s.centroid[a] = static_cast<float>(groups[g].sum[a] / s.pixels);
         const float tall = s.high[1] - s.low[1];
         const bool person_sized = s.area_m2 >= params_.min_area_m2 && tall >= params_.min_height_m &&
                                   tall <= params_.max_height_m && s.high[0] - s.low[0] <= params_.max_width_m &&
@@ -134,9 +197,8 @@ Segmentation PersonSegmenter::segment(const float* depth, std::uint8_t* labels) 
                                    result.floor_y_m - s.low[1] >= params_.min_top_above_floor_m);
         if (person_sized) {
             found.push_back(s);
-            found_component.push_back(next);
+            found_group.push_back(g);
         }
-        ++next;
     }
 
     // Keep the 255 largest, number them from left to right.
@@ -147,13 +209,15 @@ Segmentation PersonSegmenter::segment(const float* depth, std::uint8_t* labels) 
     if (order.size() > 255) order.resize(255);
     std::stable_sort(order.begin(), order.end(),
                      [&](std::size_t a, std::size_t b) { return found[a].centroid[0] < found[b].centroid[0]; });
-    std::vector<std::uint8_t> id_of(static_cast<std::size_t>(next), 0);
+    std::vector<std::uint8_t> id_of_group(groups.size(), 0);
     for (std::size_t i = 0; i < order.size(); ++i) {
         PersonSegment s = found[order[i]];
         s.id = static_cast<int>(i) + 1;
-        id_of[static_cast<std::size_t>(found_component[order[i]])] = static_cast<std::uint8_t>(s.id);
+        id_of_group[found_group[order[i]]] = static_cast<std::uint8_t>(s.id);
         result.people.push_back(s);
     }
+    std::vector<std::uint8_t> id_of(static_cast<std::size_t>(next), 0);
+    for (const Piece& piece : pieces) id_of[static_cast<std::size_t>(piece.component)] = id_of_group[piece.group];
     for (std::size_t p = 0; p < n; ++p) {
         labels[p] = component_[p] >= 0 ? id_of[static_cast<std::size_t>(component_[p])] : 0;
     }

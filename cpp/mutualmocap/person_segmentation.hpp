@@ -4,7 +4,8 @@
 // The floor is horizontal in a level (Base) image, so it is the lowest height (camera y, which
 // points down) at which many points pile up; points within a margin of it are dropped. What
 // remains is split into connected components on the pixel grid (4-neighbours whose depths differ
-// by less than a depth-dependent step) and a component is a person when its size in metres is a
+// by less than a depth-dependent step), components standing on one spot of the floor are merged
+// (a body split by a depth jump), and a group is a person when its size in metres is a
 // person's: tall enough, not wider than a person, reaching high enough above the floor.
 #pragma once
 
@@ -27,6 +28,9 @@ struct SegmentationParams {
     float max_height_m = 2.5f;
     float max_width_m = 1.5f;           // horizontal extent (x and z) of a person
     float min_top_above_floor_m = 0.9f; // a person reaches above a table top (when a floor is seen)
+    float min_piece_area_m2 = 0.004f;   // smaller components are noise, dropped
+    float merge_gap_m = 0.3f;           // pieces whose footprints come this close ...
+    float merge_distance_m = 0.45f;     // ... and whose footprint centres are this close are one body
 };
 
 struct PersonSegment {

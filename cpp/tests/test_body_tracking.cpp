@@ -145,7 +145,8 @@ TEST(JointProposals, FindTheCentresOfTwoToyParts) {
     params.candidate_features = 50;
     params.max_offset_px_m = 120.0f;
     auto forest = mutualmocap::BodyPartForest::train(images, 3, 500, params);
-    mutualmocap::JointProposer proposer(forest, {-1, 0, 1}, {0.05f, 0.0f}, k, mutualmocap::JointProposalParams{});
+    mutualmocap::JointProposer proposer(forest, {-1, 0, 1}, {0.05f, 0.0f}, {0.06f, 0.06f}, k,
+                                        mutualmocap::JointProposalParams{});
     std::vector<float> depth;
     std::vector<std::uint8_t> parts;
     block(140, 70, 2.0f, depth, parts);
@@ -184,10 +185,35 @@ TEST(JointProposals, RejectBadConfiguration) {
     const auto forest = mutualmocap::BodyPartForest::train(images, 3, 50, params);
     const Intrinsics k = camera();
     const mutualmocap::JointProposalParams ok;
-    EXPECT_THROW(mutualmocap::JointProposer(forest, {-1, 0}, {0.0f}, k, ok), std::invalid_argument);
-    EXPECT_THROW(mutualmocap::JointProposer(forest, {-1, 0, 3}, {0.0f}, k, ok), std::invalid_argument);
-    EXPECT_THROW(mutualmocap::JointProposer(forest, {-1, 0, 0}, {NAN}, k, ok), std::invalid_argument);
+    EXPECT_THROW(mutualmocap::JointProposer(forest, {-1, 0}, {0.0f}, {0.06f}, k, ok), std::invalid_argument);
+    EXPECT_THROW(mutualmocap::JointProposer(forest, {-1, 0, 3}, {0.0f}, {0.06f}, k, ok), std::invalid_argument);
+    EXPECT_THROW(mutualmocap::JointProposer(forest, {-1, 0, 0}, {NAN}, {0.06f}, k, ok), std::invalid_argument);
+    EXPECT_THROW(mutualmocap::JointProposer(forest, {-1, 0, 0}, {0.0f}, {0.0f}, k, ok), std::invalid_argument);
+    EXPECT_THROW(mutualmocap::JointProposer(forest, {-1, 0, 0}, {0.0f}, {0.06f, 0.06f}, k, ok), std::invalid_argument);
     mutualmocap::JointProposalParams bad;
     bad.stride = 0;
-    EXPECT_THROW(mutualmocap::JointProposer(forest, {-1, 0, 0}, {0.0f}, k, bad), std::invalid_argument);
+    EXPECT_THROW(mutualmocap::JointProposer(forest, {-1, 0, 0}, {0.0f}, {0.06f}, k, bad), std::invalid_argument);
+}
+
+TEST(PersonSegmentation, MergesABodySplitByADepthJump) {
+    // a torso-sized box with an "arm" box 25 cm in front of it (a depth jump the grid step
+    // does not bridge): one person, not two
+    const Intrinsics k = camera();
+    Scene scene;
+    scene.boxes.push_back({-0.2, 0.2, 2.6, 2.9, 1.75});
+    scene.boxes.push_back({0.05, 0.15, 2.35, 2.45, 1.4});
+    const std::vector<float> depth = scene.render(k);
+    PersonSegmenter segmenter(k, SegmentationParams{});
+    std::vector<std::uint8_t> labels(depth.size());
+    const auto result = segmenter.segment(depth.data(), labels.data());
+    ASSERT_EQ(result.people.size(), 1u);
+    int arm = 0;
+    for (std::size_t p = 0; p < depth.size(); ++p) arm += labels[p] == 1 && std::fabs(depth[p] - 2.35f) < 1e-4f;
+    EXPECT_GT(arm, 100);
+    // and two people 0.7 m apart stay two
+    Scene two;
+    two.boxes.push_back({-0.6, -0.2, 2.6, 2.9, 1.75});
+    two.boxes.push_back({0.2, 0.6, 2.6, 2.9, 1.7});
+    const std::vector<float> depth2 = two.render(k);
+    EXPECT_EQ(segmenter.segment(depth2.data(), labels.data()).people.size(), 2u);
 }

@@ -283,14 +283,17 @@ def _train(args) -> int:
         bars.clear()
         print(line, file=sys.stderr, flush=True)
 
+    checkpoint = args.out.with_name(args.out.name + ".forest")  # removed once the model is written
     model = train_model(mocap_dirs=args.mocap, body_assets=args.body_assets, images=args.images, seed=args.seed,
                         settings=settings, cameras=cameras, sensor=args.sensor, threads=args.threads,
-                        validation_images=args.validation_images, progress=progress, log=log)
+                        validation_images=args.validation_images, progress=progress, log=log,
+                        checkpoint=checkpoint)
     if args.augment_rotation:
         model.training["augment_rotation"] = True
     for bar in bars.values():
         bar.finish()
     model.save(args.out)
+    checkpoint.unlink(missing_ok=True)
     print(f"wrote {args.out} ({args.out.stat().st_size / 1e6:.1f} MB, {model.forest.node_count} nodes) "
           f"in {model.training['seconds']:.0f} s")
     return 0

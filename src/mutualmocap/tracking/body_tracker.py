@@ -150,10 +150,10 @@ class BodyTracker(Tracker):
         key = intrinsics.as_tuple()
         if key not in self._stages:
             p = self.model.proposal
-            proposer = _core.JointProposer(self.model.forest, _VOTE_OF_PART, self.model.push_back_m, *key,
-                                           int(p["stride"]), float(p["min_probability"]), float(p["bandwidth_m"]),
-                                           int(p["max_points"]), int(p["seeds"]), int(p["iterations"]),
-                                           float(p["full_confidence_area_m2"]))
+            proposer = _core.JointProposer(self.model.forest, _VOTE_OF_PART, self.model.push_back_m,
+                                           self.model.bandwidth_m, *key, int(p["stride"]),
+                                           float(p["min_probability"]), int(p["max_points"]), int(p["seeds"]),
+                                           int(p["iterations"]), float(p["full_confidence_area_m2"]))
             self._stages[key] = (PersonSegmenter(intrinsics), proposer)
         return self._stages[key]
 

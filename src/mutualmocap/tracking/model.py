@@ -3,8 +3,9 @@
 Layout (docs/forest-format.md, "Tracker model"): the 8 bytes ``MMTRACK1``, a little-endian
 uint32 n, n bytes of UTF-8 JSON (the metadata below), then the forest in its own checksummed
 format. The metadata: ``parts`` and ``joints`` (the label and joint names, which must match
-this package's), ``push_back_m`` (per joint), ``proposal`` (joint-proposal parameters) and
-``training`` (what made it: data, seeds, hyper-parameters, figures). Writing goes to a
+this package's), ``push_back_m`` and ``bandwidth_m`` (per joint, learned), ``proposal`` (the
+other joint-proposal parameters) and ``training`` (what made it: data, seeds,
+hyper-parameters). Writing goes to a
 temporary file that is renamed into place, so a failed write leaves no half-written model.
 """
 
@@ -22,14 +23,15 @@ from .. import _core
 from ..parts import PARTS
 from ..skeleton import JOINTS
 
-__all__ = ["TrackerModel", "MAGIC", "DEFAULT_PROPOSAL", "shipped_model_path"]
+__all__ = ["TrackerModel", "MAGIC", "DEFAULT_BANDWIDTH_M", "DEFAULT_PROPOSAL", "shipped_model_path"]
 
 MAGIC = b"MMTRACK1"
+
+DEFAULT_BANDWIDTH_M = 0.06
 
 DEFAULT_PROPOSAL = {
     "stride": 2,
     "min_probability": 0.1,
-    "bandwidth_m": 0.06,
     "max_points": 300,
     "seeds": 4,
     "iterations": 12,
@@ -46,6 +48,7 @@ def shipped_model_path() -> Path:
 class TrackerModel:
     forest: object                       # mutualmocap._core.BodyPartForest
     push_back_m: list[float]              # per joint (JOINT_NAMES order), metres along the ray
+    bandwidth_m: list[float] = field(default_factory=lambda: [DEFAULT_BANDWIDTH_M] * len(JOINTS))
     proposal: dict = field(default_factory=lambda: dict(DEFAULT_PROPOSAL))
     training: dict = field(default_factory=dict)
 
@@ -57,6 +60,10 @@ class TrackerModel:
                              f"got {self.forest.classes}")
         if not all(isinstance(v, float) and math.isfinite(v) and abs(v) <= 0.5 for v in self.push_back_m):
             raise ValueError(f"push_back_m: expected finite distances within 0.5 m, got {self.push_back_m}")
+        if len(self.bandwidth_m) != len(JOINTS) or not all(
+                isinstance(v, float) and 0.005 <= v <= 1.0 for v in self.bandwidth_m):
+            raise ValueError(f"bandwidth_m: expected {len(JOINTS)} kernel widths in [0.005, 1] m, got "
+                             f"{self.bandwidth_m}")
         unknown = set(self.proposal) - set(DEFAULT_PROPOSAL)
         if unknown:
             raise ValueError(f"proposal: unknown parameters {sorted(unknown)}")
@@ -66,7 +73,7 @@ class TrackerModel:
 
     def to_bytes(self) -> bytes:
         meta = json.dumps({"parts": list(PARTS), "joints": list(JOINTS), "push_back_m": list(self.push_back_m),
-                           "proposal": self.proposal, "training": self.training}, sort_keys=True).encode()
+                           "bandwidth_m": list(self.bandwidth_m), "proposal": self.proposal, "training": self.training}, sort_keys=True).encode()
         return MAGIC + struct.pack("<I", len(meta)) + meta + self.forest.serialize()
 
     def save(self, path) -> None:
@@ -99,7 +106,8 @@ class TrackerModel:
         try:
             proposal = dict(DEFAULT_PROPOSAL)
             proposal.update(meta.get("proposal", {}))
-            return cls(forest, [float(v) for v in meta["push_back_m"]], proposal, dict(meta.get("training", {})))
+            return cls(forest, [float(v) for v in meta["push_back_m"]], [float(v) for v in meta["bandwidth_m"]],
+                       proposal, dict(meta.get("training", {})))
         except (KeyError, TypeError, ValueError) as error:
             raise ValueError(f"{source}: damaged tracker model metadata ({error})") from None
 

@@ -1,6 +1,6 @@
 """People cut out of a level depth image: the C++ :cpp:class:`PersonSegmenter` (floor removal
-by the horizontal floor of a level image, connected components in 3-D, person-sized
-components kept). Parameters and reasons: docs/body-tracker.md."""
+by the horizontal floor of a level image, connected components in 3-D, pieces standing on one
+spot merged, person-sized groups kept). Parameters and reasons: docs/body-tracker.md."""
 
 from __future__ import annotations
 
@@ -52,13 +52,15 @@ class PersonSegmenter:
     def __init__(self, intrinsics: Intrinsics, *, floor_margin_m: float = 0.05, max_range_m: float = 6.0,
                  step_m: float = 0.04, step_per_m2: float = 0.01, min_area_m2: float = 0.06,
                  min_height_m: float = 0.45, max_height_m: float = 2.5, max_width_m: float = 1.5,
-                 min_top_above_floor_m: float = 0.9, min_floor_width_m: float = 1.2):
+                 min_top_above_floor_m: float = 0.9, min_floor_width_m: float = 1.2,
+                 min_piece_area_m2: float = 0.004, merge_gap_m: float = 0.3, merge_distance_m: float = 0.45):
         if not isinstance(intrinsics, Intrinsics):
             raise TypeError(f"intrinsics: expected mutualmocap.Intrinsics, got {type(intrinsics).__name__}")
         self.intrinsics = intrinsics
         self._core = _core.PersonSegmenter(*intrinsics.as_tuple(), floor_margin_m, max_range_m, step_m, step_per_m2,
                                            min_area_m2, min_height_m, max_height_m, max_width_m,
-                                           min_top_above_floor_m, min_floor_width_m)
+                                           min_top_above_floor_m, min_floor_width_m, min_piece_area_m2, merge_gap_m,
+                                           merge_distance_m)
         self._labels = np.zeros(intrinsics.shape, np.uint8)
         self._rows = np.zeros((255, 16), np.float64)
         self.floor_y_m: float | None = None

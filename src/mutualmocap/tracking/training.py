@@ -8,9 +8,9 @@
    the joint limits and conversation motion; every facing direction; half mirrored.
 3. Images: :func:`~.labelled_images.render_labelled_images` at the sensor's resolution, with
    its noise model, cut out by the tracker's segmenter.
-4. The forest (C++, multi-threaded, deterministic for the seed), then the per-joint push-back:
-   the median, over visible joints of separate validation images, of how far the true joint
-   lies behind the mean-shift mode along the viewing ray.
+4. The forest (C++, multi-threaded, deterministic for the seed), then per joint the mean-shift
+   bandwidth and the push-back (how far the true joint lies behind the mean-shift mode along
+   the viewing ray), learned on separate validation images (:func:`learn_proposal`).
 """
 
 from __future__ import annotations
@@ -28,7 +28,8 @@ from ..skeleton import JOINTS
 from .labelled_images import CameraRange, LabelledImage, PoseSource, load_clips, render_labelled_images
 from .model import DEFAULT_PROPOSAL, TrackerModel
 
-__all__ = ["TEST_CLIPS", "test_images", "ForestSettings", "make_bodies", "train_model", "learn_push_back"]
+__all__ = ["TEST_CLIPS", "BANDWIDTHS_M", "ForestSettings", "learn_proposal", "learn_proposal_for", "make_bodies",
+           "held_out_images", "train_model"]
 
 # CMU clips never used in training: the tracker's accuracy is measured on them.
 TEST_CLIPS = ("16_27", "143_05", "131_03")
@@ -70,36 +71,77 @@ def make_bodies(body_assets, seed: int, count: int = 8) -> list:
     return bodies + [capsule]
 
 
-def learn_push_back(forest, images: Sequence[LabelledImage], intrinsics, proposal: dict) -> list[float]:
-    """Per joint, the median distance (metres, along the viewing ray) from the mean-shift mode
-    to the true joint, over visible joints whose mode is within 0.3 m (0 where none)."""
+BANDWIDTHS_M = (0.04, 0.06, 0.1, 0.15, 0.25)
+
+
+def learn_proposal(forest, images: Sequence[LabelledImage], intrinsics, proposal: dict,
+                   bandwidths_m: Sequence[float] = BANDWIDTHS_M) -> tuple[list[float], list[float]]:
+    """Per joint, the mean-shift bandwidth and the push-back, learned on validation images.
+
+    For each candidate bandwidth the proposals are made without push-back; a joint's push-back
+    for that bandwidth is the median distance along the viewing ray from the mode to the true
+    joint, over visible joints whose mode is within 0.3 m. The bandwidth kept is the one whose
+    pushed-back proposals have the lowest mean error (each error capped at 0.3 m, so that a
+    left/right swap counts as a miss, not as its size). Returns (bandwidth_m, push_back_m)."""
     from .body_tracker import BodyTracker  # the proposer set-up lives there
 
-    model = TrackerModel(forest, [0.0] * len(JOINTS), proposal)
-    tracker = BodyTracker(model, smoothing=False)
-    behind: list[list[float]] = [[] for _ in JOINTS]
-    for image in images:
-        _, found = tracker.propose(image.depth_m, intrinsics)
-        if len(found) != 1:
-            continue
-        _, joints, _ = found[0]
-        for j in range(len(JOINTS)):
-            if not image.visible[j] or not np.isfinite(joints[j]).all():
+    joints_n = len(JOINTS)
+    best_error = np.full(joints_n, np.inf)
+    bandwidth = [float(bandwidths_m[0])] * joints_n
+    push_back = [0.0] * joints_n
+    for b in bandwidths_m:
+        model = TrackerModel(forest, [0.0] * joints_n, [float(b)] * joints_n, proposal)
+        tracker = BodyTracker(model, smoothing=False)
+        modes: list[list[np.ndarray]] = [[] for _ in JOINTS]
+        truths: list[list[np.ndarray]] = [[] for _ in JOINTS]
+        for image in images:
+            _, found = tracker.propose(image.depth_m, intrinsics)
+            if len(found) != 1:
                 continue
-            if np.linalg.norm(joints[j] - image.joints[j]) > 0.3:
+            _, joints, _ = found[0]
+            for j in range(joints_n):
+                if image.visible[j] and np.isfinite(joints[j]).all():
+                    modes[j].append(joints[j])
+                    truths[j].append(image.joints[j])
+        for j in range(joints_n):
+            if not modes[j]:
                 continue
-            behind[j].append(float(np.linalg.norm(image.joints[j]) - np.linalg.norm(joints[j])))
-    return [round(float(np.median(b)), 4) if b else 0.0 for b in behind]
+            mode, truth = np.array(modes[j]), np.array(truths[j])
+            near = np.linalg.norm(mode - truth, axis=1) <= 0.3
+            behind = np.linalg.norm(truth, axis=1) - np.linalg.norm(mode, axis=1)
+            push = float(np.clip(np.median(behind[near]), -0.5, 0.5)) if near.any() else 0.0
+            pushed = mode * (1.0 + push / np.linalg.norm(mode, axis=1))[:, None]
+            error = float(np.minimum(np.linalg.norm(pushed - truth, axis=1), 0.3).mean())
+            if error < best_error[j]:
+                best_error[j] = error
+                bandwidth[j] = float(b)
+                push_back[j] = round(push, 4)
+    return bandwidth, push_back
+
+
+def learn_proposal_for(forest, *, mocap_dirs: Sequence[Path], body_assets: Path | None, seed: int,
+                       cameras: CameraRange = CameraRange(), sensor: str = "xtion-pro-live",
+                       validation_images: int = 300, progress=None) -> tuple[list[float], list[float]]:
+    """:func:`learn_proposal` on the validation images that :func:`train_model` renders for
+    ``seed`` (the same clips and bodies, another image seed)."""
+    from ..camera import sensor_profile
+
+    clips = load_clips(mocap_dirs, exclude=TEST_CLIPS)
+    poses = PoseSource(list(clips.values()), seed=seed)
+    bodies = make_bodies(body_assets, seed)
+    validation = render_labelled_images(validation_images, seed=seed + 1_000_003, poses=poses, bodies=bodies,
+                                        sensor=sensor, cameras=cameras, progress=progress)
+    return learn_proposal(forest, validation, sensor_profile(sensor).intrinsics, dict(DEFAULT_PROPOSAL))
 
 
 def train_model(*, mocap_dirs: Sequence[Path], body_assets: Path | None, images: int, seed: int,
                 settings: ForestSettings = ForestSettings(), cameras: CameraRange = CameraRange(),
                 sensor: str = "xtion-pro-live", threads: int = 2, validation_images: int = 300,
                 progress: Callable[[str, int, int], None] | None = None,
-                log: Callable[[str], None] = lambda line: None) -> TrackerModel:
-    """A tracker model trained as the module docstring says; ``progress(stage, done, total)``."""
-    from ..camera import sensor_profile
-
+                log: Callable[[str], None] = lambda line: None, checkpoint: Path | None = None) -> TrackerModel:
+    """A tracker model trained as the module docstring says; ``progress(stage, done, total)``.
+    checkpoint: where to write the forest (its own format) as soon as it is trained, so that a
+    failure in the last stage does not lose the long part."""
     start = time.perf_counter()
     clips = load_clips(mocap_dirs, exclude=TEST_CLIPS)
     bodies = make_bodies(body_assets, seed)
@@ -127,12 +169,16 @@ def train_model(*, mocap_dirs: Sequence[Path], body_assets: Path | None, images:
     trained = time.perf_counter()
     del train
     log(f"trained in {trained - rendered:.0f} s: {forest.node_count} nodes")
-    validation = render_labelled_images(validation_images, seed=seed + 1_000_003, poses=poses, bodies=bodies,
-                                        sensor=sensor, cameras=cameras,
-                                        progress=bar("learning the push-back", validation_images))
-    proposal = dict(DEFAULT_PROPOSAL)
-    push_back = learn_push_back(forest, validation, sensor_profile(sensor).intrinsics, proposal)
-    log(f"push-back per joint (m): {dict(zip(JOINTS, push_back))}")
+    if checkpoint is not None:
+        temporary = Path(str(checkpoint) + ".tmp")
+        temporary.write_bytes(forest.serialize())
+        temporary.replace(checkpoint)
+        log(f"forest saved to {checkpoint}")
+    bandwidth, push_back = learn_proposal_for(forest, mocap_dirs=mocap_dirs, body_assets=body_assets, seed=seed,
+                                              cameras=cameras, sensor=sensor, validation_images=validation_images,
+                                              progress=bar("learning the joint proposals", validation_images))
+    log("bandwidth per joint (m): " + ", ".join(f"{j} {b}" for j, b in zip(JOINTS, bandwidth)))
+    log("push-back per joint (m): " + ", ".join(f"{j} {p}" for j, p in zip(JOINTS, push_back)))
     training = {
         "images": images, "validation_images": validation_images, "seed": seed, "sensor": sensor,
         "threads": threads, "forest": asdict(settings), "cameras": asdict(cameras),
@@ -141,10 +187,10 @@ def train_model(*, mocap_dirs: Sequence[Path], body_assets: Path | None, images:
         "body_assets": Path(body_assets).name if body_assets is not None else None,
         "bodies": len(bodies), "seconds": round(time.perf_counter() - start, 1),
     }
-    return TrackerModel(forest, push_back, proposal, training)
+    return TrackerModel(forest, push_back, bandwidth, dict(DEFAULT_PROPOSAL), training)
 
 
-def test_images(count: int, *, mocap_dirs: Sequence[Path], body_assets: Path | None, seed: int = 7,
+def held_out_images(count: int, *, mocap_dirs: Sequence[Path], body_assets: Path | None, seed: int = 7,
                 cameras: CameraRange = CameraRange(pitch_deg=0.0, roll_deg=0.0), sensor: str = "xtion-pro-live",
                 keep_full: bool = False, progress=None) -> list[LabelledImage]:
     """Images of the held-out clips only (:data:`TEST_CLIPS`; procedural poses when none of
