@@ -270,3 +270,46 @@ def test_average_precision():
     assert average_precision(np.array([0.9, 0.8]), np.array([False, True]), 1) == pytest.approx(0.5)
     assert average_precision(np.array([0.9, 0.8]), np.array([True, False]), 2) == pytest.approx(0.5)
     assert average_precision(np.array([]), np.array([], bool), 0) == 0.0
+
+
+# --------------------------------------------------------------------------------------------
+# mutualmocap train
+# --------------------------------------------------------------------------------------------
+
+def run_cli(*args):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "mutualmocap.cli", *args], capture_output=True, text=True)
+
+
+def test_cli_train_writes_a_model_that_tracks(tmp_path):
+    # capsule bodies and procedural poses only (no data needed): tiny, but the whole path
+    out = tmp_path / "tiny.mmtrack"
+    result = run_cli("train", "--out", str(out), "--images", "12", "--validation-images", "6", "--trees", "1",
+                     "--depth", "6", "--pixels", "100", "--features", "10", "--thresholds", "3", "--threads", "1")
+    assert result.returncode == 0, result.stderr
+    assert "wrote" in result.stdout and "training clips" in result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["tiny.mmtrack"]  # the checkpoint is gone
+    model = TrackerModel.load(out)
+    assert model.training["images"] == 12 and model.training["body_assets"] is None
+    assert len(model.bandwidth_m) == 15
+    people = BodyTracker(model).track(scene_depth([(-0.2, 0.2, 2.5, 1.75)]), K, 1)
+    assert len(people) == 1
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--images", "0"], "--images: expected a positive count"),
+    (["--threads", "99"], "--threads"),
+    (["--mocap", "/nowhere"], "--mocap: expected a folder"),
+    (["--body-assets", "/nowhere"], "--body-assets"),
+])
+def test_cli_train_bad_arguments(tmp_path, args, match):
+    result = run_cli("train", "--out", str(tmp_path / "m.mmtrack"), *args)
+    assert result.returncode == 2 and match in result.stderr, result.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_train_out_in_a_missing_folder(tmp_path):
+    result = run_cli("train", "--out", str(tmp_path / "no" / "m.mmtrack"))
+    assert result.returncode == 2 and "--out" in result.stderr

@@ -283,6 +283,46 @@ void BodyPartForest::classify_pixel(const float* depth, const std::uint8_t* mask
     }
 }
 
+void BodyPartForest::classify_pixels(const float* depth, const std::uint8_t* mask, int width, int height,
+                                     const std::int32_t* pixels, int count, float* probabilities) const {
+    constexpr int kBatch = 16;
+    const float share = 1.0f / static_cast<float>(roots_.size());
+    std::fill(probabilities, probabilities + static_cast<std::size_t>(count) * classes_, 0.0f);
+    for (int begin = 0; begin < count; begin += kBatch) {
+        const int n = std::min(kBatch, count - begin);
+        int xs[kBatch], ys[kBatch];
+        float ds[kBatch];
+        for (int i = 0; i < n; ++i) {
+            const std::int32_t p = pixels[begin + i];
+            xs[i] = p % width;
+            ys[i] = p / width;
+            ds[i] = depth[p];
+        }
+        for (const std::int32_t root : roots_) {  // tree by tree, as classify_pixel sums them
+            std::int32_t at[kBatch];
+            for (int i = 0; i < n; ++i) at[i] = root;
+            for (bool moving = true; moving;) {
+                moving = false;
+                for (int i = 0; i < n; ++i) {
+                    const Node& node = nodes_[static_cast<std::size_t>(at[i])];
+                    if (node.left < 0) continue;
+                    at[i] = feature(depth, mask, width, height, xs[i], ys[i], ds[i], node.u, node.v) < node.threshold
+                                ? node.left
+                                : node.right;
+                    __builtin_prefetch(&nodes_[static_cast<std::size_t>(at[i])]);
+                    moving = true;
+                }
+            }
+            for (int i = 0; i < n; ++i) {
+                const float* leaf = distributions_.data() +
+                                    static_cast<std::size_t>(-nodes_[static_cast<std::size_t>(at[i])].left - 1) * classes_;
+                float* out = probabilities + static_cast<std::size_t>(begin + i) * classes_;
+                for (int c = 0; c < classes_; ++c) out[c] += share * leaf[c];
+            }
+        }
+    }
+}
+
 void BodyPartForest::classify(const float* depth, const std::uint8_t* mask, int width, int height,
                               float* probabilities) const {
     for (int y = 0; y < height; ++y) {

@@ -59,6 +59,12 @@ public:
     // The same for one body pixel (x, y) with depth d > 0: writes `classes` probabilities.
     void classify_pixel(const float* depth, const std::uint8_t* mask, int width, int height, int x, int y,
                         float* probabilities) const;
+    // The same for `count` body pixels (pixels[i] = y * width + x, each with depth > 0), into
+    // probabilities[i * classes + c]. The trees are walked for a batch of pixels at once, the
+    // next node of each prefetched, so that the memory latency of a deep tree overlaps (a
+    // model of 16 MB does not fit the caches); the sums are those of classify_pixel, bit for bit.
+    void classify_pixels(const float* depth, const std::uint8_t* mask, int width, int height,
+                         const std::int32_t* pixels, int count, float* probabilities) const;
 
     // The model file: a versioned binary with a checksum (docs/forest-format.md).
     std::vector<std::uint8_t> serialize() const;

@@ -73,27 +73,35 @@ void JointProposer::propose(const float* depth, const std::uint8_t* labels, std:
         }
     }
     const int classes = forest_.classes();
-    std::vector<float> joint_probability(votes_.size());
     // The stride grid is anchored at the image origin so that a person's votes do not depend
     // on where its box starts.
+    pixels_.clear();
     for (int y = y0 + (stride - y0 % stride) % stride; y <= y1; y += stride) {
         for (int x = x0 + (stride - x0 % stride) % stride; x <= x1; x += stride) {
-            const std::size_t p = static_cast<std::size_t>(y) * w + x;
-            const float d = person_depth_[p];
-            if (!(d > 0.0f)) continue;
-            forest_.classify_pixel(person_depth_.data(), nullptr, w, h, x, y, probabilities_.data());
-            std::fill(joint_probability.begin(), joint_probability.end(), 0.0f);
-            for (int c = 0; c < classes; ++c) {
-                const int j = part_to_joint_[static_cast<std::size_t>(c)];
-                if (j >= 0) joint_probability[static_cast<std::size_t>(j)] += probabilities_[static_cast<std::size_t>(c)];
-            }
-            const float point[3] = {(static_cast<float>(x) - cx) * d / fx, (static_cast<float>(y) - cy) * d / fy, d};
-            const float footprint = (d / fx) * (d / fy) * stride_area;
-            for (std::size_t j = 0; j < votes_.size(); ++j) {
-                const float pj = joint_probability[j];
-                if (pj < params_.min_probability || pj <= 0.0f) continue;
-                votes_[j].push_back({{point[0], point[1], point[2]}, pj * d * d, pj * footprint});
-            }
+            const std::int32_t p = y * w + x;
+            if (person_depth_[static_cast<std::size_t>(p)] > 0.0f) pixels_.push_back(p);
+        }
+    }
+    probabilities_.resize(pixels_.size() * static_cast<std::size_t>(classes));
+    forest_.classify_pixels(person_depth_.data(), nullptr, w, h, pixels_.data(), static_cast<int>(pixels_.size()),
+                            probabilities_.data());
+    std::vector<float> joint_probability(votes_.size());
+    for (std::size_t i = 0; i < pixels_.size(); ++i) {
+        const std::int32_t p = pixels_[i];
+        const int x = p % w, y = p / w;
+        const float d = person_depth_[static_cast<std::size_t>(p)];
+        const float* probability = probabilities_.data() + i * static_cast<std::size_t>(classes);
+        std::fill(joint_probability.begin(), joint_probability.end(), 0.0f);
+        for (int c = 0; c < classes; ++c) {
+            const int j = part_to_joint_[static_cast<std::size_t>(c)];
+            if (j >= 0) joint_probability[static_cast<std::size_t>(j)] += probability[c];
+        }
+        const float point[3] = {(static_cast<float>(x) - cx) * d / fx, (static_cast<float>(y) - cy) * d / fy, d};
+        const float footprint = (d / fx) * (d / fy) * stride_area;
+        for (std::size_t j = 0; j < votes_.size(); ++j) {
+            const float pj = joint_probability[j];
+            if (pj < params_.min_probability || pj <= 0.0f) continue;
+            votes_[j].push_back({{point[0], point[1], point[2]}, pj * d * d, pj * footprint});
         }
     }
     for (int y = y0; y <= y1; ++y) {

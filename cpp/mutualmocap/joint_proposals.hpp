@@ -54,7 +54,8 @@ private:
     Intrinsics k_;
     JointProposalParams params_;
     std::vector<float> person_depth_;            // the person alone, zero elsewhere
-    std::vector<float> probabilities_;
+    std::vector<std::int32_t> pixels_;           // the person's pixels on the stride grid
+    std::vector<float> probabilities_;           // theirs, pixels_ x classes
     std::vector<std::vector<Vote>> votes_;       // per joint
     std::vector<Vote> sample_;
 };

@@ -128,3 +128,29 @@ TEST(BodyForest, TrainingIsDeterministicWhateverTheThreads) {
     const auto three = BodyPartForest::train(images, 3, 200, params).serialize();
     EXPECT_EQ(one, three);
 }
+
+TEST(BodyForest, BatchedClassificationEqualsPixelByPixel) {
+    std::vector<Toy> toys;
+    for (int k = 0; k < 4; ++k) toys.emplace_back(1.5f + 0.3f * k, 5 + 8 * k, 4 + 2 * k);
+    std::vector<LabelledImage> images;
+    for (const Toy& t : toys) images.push_back(t.image());
+    ForestParams params;
+    params.trees = 3;
+    params.max_depth = 10;
+    params.candidate_features = 30;
+    params.max_offset_px_m = 40.0f;
+    const BodyPartForest forest = BodyPartForest::train(images, 3, 300, params);
+    const Toy test(2.2f, 17, 9);
+    std::vector<std::int32_t> pixels;
+    for (int p = 0; p < test.w * test.h; ++p) {
+        if (test.depth[p] > 0.0f) pixels.push_back(p);
+    }
+    std::vector<float> batched(pixels.size() * 3);
+    forest.classify_pixels(test.depth.data(), nullptr, test.w, test.h, pixels.data(), static_cast<int>(pixels.size()),
+                           batched.data());
+    for (std::size_t i = 0; i < pixels.size(); ++i) {
+        float one[3];
+        forest.classify_pixel(test.depth.data(), nullptr, test.w, test.h, pixels[i] % test.w, pixels[i] / test.w, one);
+        for (int c = 0; c < 3; ++c) ASSERT_EQ(one[c], batched[3 * i + c]) << "pixel " << pixels[i];
+    }
+}
