@@ -4,8 +4,8 @@ skeletons drawn on depth, on test images of the held-out CMU clips (never seen i
     python scripts/tracker_pictures.py [--data ../shared/data] [--model MODEL] [--count 4]
 
 Writes docs/images/tracker-labels.png (rows: depth, true parts, predicted parts) and
-docs/images/tracker-skeletons.png (depth with the true skeleton in white and the tracked one
-in colour, a joint's dot bright when its confidence is high).
+docs/images/tracker-skeletons.png (grey depth with the true skeleton in white and the tracked
+one in green, a joint's dot bright when its confidence is high).
 """
 
 from __future__ import annotations
@@ -64,12 +64,15 @@ def main() -> int:
         depth_row.append(colourise_depth(image.depth_m, 0.5, 4.0))
         truth_row.append(colours[image.labels])
         predicted_row.append(colours[predicted])
-        picture = colourise_depth(image.full_depth_m, 0.5, 6.0)
+        # grey depth (near bright) so that the skeletons stand out
+        near = np.clip(1.0 - (image.full_depth_m - 0.5) / 5.5, 0.0, 1.0) * (image.full_depth_m > 0)
+        picture = np.repeat(np.round(40 + 150 * near)[..., None] * (image.full_depth_m[..., None] > 0), 3,
+                            axis=2).astype(np.uint8)
         people = tracker.track(image.full_depth_m, K, 1)
         tracker.reset()
         draw_skeleton(picture, image.joints, K, (255, 255, 255))
         for person in people:
-            draw_skeleton(picture, person.joints, K, (255, 60, 40), person.confidence)
+            draw_skeleton(picture, person.joints, K, (40, 255, 90), person.confidence)
         skeleton_row.append(picture)
     args.out_dir.mkdir(parents=True, exist_ok=True)
     labels_path = args.out_dir / "tracker-labels.png"
