@@ -34,21 +34,31 @@ Random random_for(std::uint64_t seed, std::uint64_t a, std::uint64_t b) {
 
 // The depth a probe reads: the pixel's depth where it is on the body (mask, or depth > 0 when
 // there is no mask), the background constant elsewhere, off the image included.
+// The probe's pixel is floor(p + 0.5); the range test comes first, in floats, so that the
+// conversion is a plain truncation (exact for non-negative values) and never overflows.
 inline float probe(const float* depth, const std::uint8_t* mask, int w, int h, float px, float py) {
-    const int x = static_cast<int>(std::floor(px + 0.5f));
-    const int y = static_cast<int>(std::floor(py + 0.5f));
-    if (x < 0 || y < 0 || x >= w || y >= h) return kForestBackgroundM;
+    const float rx = px + 0.5f, ry = py + 0.5f;
+    if (!(rx >= 0.0f && ry >= 0.0f && rx < static_cast<float>(w) && ry < static_cast<float>(h))) {
+        return kForestBackgroundM;
+    }
+    const int x = static_cast<int>(rx);
+    const int y = static_cast<int>(ry);
     const std::size_t p = static_cast<std::size_t>(y) * w + x;
     const float d = depth[p];
     const bool on_body = mask != nullptr ? mask[p] != 0 : d > 0.0f;
     return on_body && d > 0.0f ? d : kForestBackgroundM;
 }
 
-inline float feature(const float* depth, const std::uint8_t* mask, int w, int h, int x, int y,
-                     float d, const float u[2], const float v[2]) {
-    const float inv = 1.0f / d;
+// f = d(x + u/d) - d(x + v/d), given inv = 1/d (classify_pixels computes it once per pixel).
+inline float feature_scaled(const float* depth, const std::uint8_t* mask, int w, int h, int x, int y, float inv,
+                            const float u[2], const float v[2]) {
     return probe(depth, mask, w, h, x + u[0] * inv, y + u[1] * inv) -
            probe(depth, mask, w, h, x + v[0] * inv, y + v[1] * inv);
+}
+
+inline float feature(const float* depth, const std::uint8_t* mask, int w, int h, int x, int y,
+                     float d, const float u[2], const float v[2]) {
+    return feature_scaled(depth, mask, w, h, x, y, 1.0f / d, u, v);
 }
 
 double entropy(const std::vector<double>& histogram, double total) {
@@ -101,6 +111,17 @@ constexpr char kMagic[8] = {'M', 'M', 'F', 'O', 'R', 'E', 'S', 'T'};
 constexpr std::uint32_t kVersion = 3;
 constexpr std::uint8_t kInternalNode = 0;
 constexpr std::uint8_t kLeafNode = 1;
+
+// A leaf's byte q means probability q / 255. The leaves stay bytes in memory (a quarter of the
+// floats' cache traffic while classifying) and are widened through this table.
+struct ByteProbabilities {
+    float value[256];
+    constexpr ByteProbabilities() : value() {
+        for (int q = 0; q < 256; ++q) value[q] = static_cast<float>(q / 255.0);
+    }
+};
+constexpr ByteProbabilities kByteProbabilityTable{};
+constexpr const float* kByteProbability = kByteProbabilityTable.value;
 
 template <typename T>
 void put(std::vector<std::uint8_t>& out, const T& value) {
@@ -186,13 +207,13 @@ BodyPartForest BodyPartForest::train(const std::vector<LabelledImage>& images, i
             const double parent_entropy = entropy(histogram, static_cast<double>(count));
             auto make_leaf = [&] {
                 Node& node = forest.nodes_[static_cast<std::size_t>(job.node)];
-                const std::int32_t leaf = static_cast<std::int32_t>(forest.distributions_.size() / classes);
+                const std::int32_t leaf = static_cast<std::int32_t>(forest.leaf_bytes_.size() / classes);
                 node.left = node.right = -leaf - 1;
                 // Probabilities are kept as q / 255 with q a byte, exactly what the model file
                 // stores: a quarter of the size, and the forest in memory is the forest on disk.
                 for (int c = 0; c < classes; ++c) {
                     const double q = std::round(255.0 * histogram[c] / count);
-                    forest.distributions_.push_back(static_cast<float>(q / 255.0));
+                    forest.leaf_bytes_.push_back(static_cast<std::uint8_t>(q));
                 }
             };
             if (job.depth >= params.max_depth || static_cast<int>(count) < params.min_samples ||
@@ -277,9 +298,9 @@ void BodyPartForest::classify_pixel(const float* depth, const std::uint8_t* mask
             at = feature(depth, mask, width, height, x, y, d, node.u, node.v) < node.threshold ? node.left
                                                                                                : node.right;
         }
-        const float* leaf = distributions_.data() +
-                            static_cast<std::size_t>(-nodes_[static_cast<std::size_t>(at)].left - 1) * classes_;
-        for (int c = 0; c < classes_; ++c) probabilities[c] += share * leaf[c];
+        const std::uint8_t* leaf = leaf_bytes_.data() +
+                                   static_cast<std::size_t>(-nodes_[static_cast<std::size_t>(at)].left - 1) * classes_;
+        for (int c = 0; c < classes_; ++c) probabilities[c] += share * kByteProbability[leaf[c]];
     }
 }
 
@@ -291,12 +312,12 @@ void BodyPartForest::classify_pixels(const float* depth, const std::uint8_t* mas
     for (int begin = 0; begin < count; begin += kBatch) {
         const int n = std::min(kBatch, count - begin);
         int xs[kBatch], ys[kBatch];
-        float ds[kBatch];
+        float inverse[kBatch];
         for (int i = 0; i < n; ++i) {
             const std::int32_t p = pixels[begin + i];
             xs[i] = p % width;
             ys[i] = p / width;
-            ds[i] = depth[p];
+            inverse[i] = 1.0f / depth[p];
         }
         for (const std::int32_t root : roots_) {  // tree by tree, as classify_pixel sums them
             std::int32_t at[kBatch];
@@ -306,18 +327,26 @@ void BodyPartForest::classify_pixels(const float* depth, const std::uint8_t* mas
                 for (int i = 0; i < n; ++i) {
                     const Node& node = nodes_[static_cast<std::size_t>(at[i])];
                     if (node.left < 0) continue;
-                    at[i] = feature(depth, mask, width, height, xs[i], ys[i], ds[i], node.u, node.v) < node.threshold
+                    at[i] = feature_scaled(depth, mask, width, height, xs[i], ys[i], inverse[i], node.u, node.v) <
+                                    node.threshold
                                 ? node.left
                                 : node.right;
                     __builtin_prefetch(&nodes_[static_cast<std::size_t>(at[i])]);
                     moving = true;
                 }
             }
+            // All the batch's leaves are fetched at once before any is read (else each one's
+            // cache miss comes alone).
+            const std::uint8_t* leaves[kBatch];
             for (int i = 0; i < n; ++i) {
-                const float* leaf = distributions_.data() +
-                                    static_cast<std::size_t>(-nodes_[static_cast<std::size_t>(at[i])].left - 1) * classes_;
+                leaves[i] = leaf_bytes_.data() +
+                            static_cast<std::size_t>(-nodes_[static_cast<std::size_t>(at[i])].left - 1) * classes_;
+                __builtin_prefetch(leaves[i]);
+                __builtin_prefetch(leaves[i] + classes_ - 1);
+            }
+            for (int i = 0; i < n; ++i) {
                 float* out = probabilities + static_cast<std::size_t>(begin + i) * classes_;
-                for (int c = 0; c < classes_; ++c) out[c] += share * leaf[c];
+                for (int c = 0; c < classes_; ++c) out[c] += share * kByteProbability[leaves[i][c]];
             }
         }
     }
@@ -346,7 +375,7 @@ std::vector<std::uint8_t> BodyPartForest::serialize() const {
     put(out, static_cast<std::uint32_t>(classes_));
     put(out, static_cast<std::uint32_t>(roots_.size()));
     put(out, static_cast<std::uint32_t>(nodes_.size()));
-    const std::size_t leaves = distributions_.size() / static_cast<std::size_t>(std::max(classes_, 1));
+    const std::size_t leaves = leaf_bytes_.size() / static_cast<std::size_t>(std::max(classes_, 1));
     put(out, static_cast<std::uint32_t>(leaves));
     for (const std::int32_t r : roots_) put(out, r);
     for (const Node& n : nodes_) {
@@ -360,15 +389,14 @@ std::vector<std::uint8_t> BodyPartForest::serialize() const {
         put(out, n.threshold); put(out, n.left); put(out, n.right);
     }
     for (std::size_t leaf = 0; leaf < leaves; ++leaf) {
-        const float* p = distributions_.data() + leaf * static_cast<std::size_t>(classes_);
+        const std::uint8_t* q = leaf_bytes_.data() + leaf * static_cast<std::size_t>(classes_);
         std::uint8_t count = 0;
-        for (int c = 0; c < classes_; ++c) count += std::lround(p[c] * 255.0f) > 0 ? 1 : 0;
+        for (int c = 0; c < classes_; ++c) count += q[c] > 0 ? 1 : 0;
         out.push_back(count);
         for (int c = 0; c < classes_; ++c) {
-            const long q = std::lround(p[c] * 255.0f);
-            if (q > 0) {
+            if (q[c] > 0) {
                 out.push_back(static_cast<std::uint8_t>(c));
-                out.push_back(static_cast<std::uint8_t>(q));
+                out.push_back(q[c]);
             }
         }
     }
@@ -427,17 +455,17 @@ BodyPartForest BodyPartForest::deserialize(const std::uint8_t* data, std::size_t
             fail("a node has an unknown kind " + std::to_string(kind));
         }
     }
-    forest.distributions_.assign(static_cast<std::size_t>(leaves) * classes, 0.0f);
+    forest.leaf_bytes_.assign(static_cast<std::size_t>(leaves) * classes, 0);
     for (std::uint32_t leaf = 0; leaf < leaves; ++leaf) {
         need(1);
         const std::uint8_t count = data[at++];
         need(2ull * count);
-        float* p = forest.distributions_.data() + static_cast<std::size_t>(leaf) * classes;
+        std::uint8_t* p = forest.leaf_bytes_.data() + static_cast<std::size_t>(leaf) * classes;
         for (std::uint8_t k = 0; k < count; ++k) {
             const std::uint8_t c = data[at++];
             const std::uint8_t q = data[at++];
             if (c >= classes) fail("a leaf names a class out of range");
-            p[c] = static_cast<float>(q / 255.0);
+            p[c] = q;
         }
     }
     if (at != end) fail("it holds " + std::to_string(end - at) + " bytes more than its counts say");

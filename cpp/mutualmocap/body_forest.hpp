@@ -36,7 +36,8 @@ struct LabelledImage {
 
 class BodyPartForest {
 public:
-    struct Node {
+    // 32 bytes aligned: a node never straddles two cache lines while classifying.
+    struct alignas(32) Node {
         float u[2], v[2];    // probe offsets, pixel-metres
         float threshold;     // go left if f < threshold
         std::int32_t left;   // child indices; left < 0: a leaf, its distribution at -left - 1
@@ -79,7 +80,7 @@ private:
     int classes_ = 0;
     std::vector<std::int32_t> roots_;        // per tree, its root node
     std::vector<Node> nodes_;
-    std::vector<float> distributions_;       // leaves x classes
+    std::vector<std::uint8_t> leaf_bytes_;   // leaves x classes, probability q / 255
 };
 
 // The feature at pixel (x, y) of a depth image (helper for tests and tools).
