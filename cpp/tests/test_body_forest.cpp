@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <random>
 #include <stdexcept>
 #include <vector>
@@ -152,5 +153,28 @@ TEST(BodyForest, BatchedClassificationEqualsPixelByPixel) {
         float one[3];
         forest.classify_pixel(test.depth.data(), nullptr, test.w, test.h, pixels[i] % test.w, pixels[i] / test.w, one);
         for (int c = 0; c < 3; ++c) ASSERT_EQ(one[c], batched[3 * i + c]) << "pixel " << pixels[i];
+    }
+}
+
+TEST(BodyForest, AbsurdDepthsSendProbesOffTheImageWithoutOverflow) {
+    // A depth of 1e-30 m scales the offsets by 1e30 (far off the image, beyond int range);
+    // 1e30 m shrinks them to nothing. Both must classify (probabilities summing to 1), and the
+    // sanitizer run must see no overflowing conversion.
+    const Toy toy(2.0f, 20, 10);
+    std::vector<LabelledImage> images{toy.image()};
+    ForestParams params;
+    params.trees = 2;
+    params.max_depth = 8;
+    params.candidate_features = 20;
+    const BodyPartForest forest = BodyPartForest::train(images, 3, 200, params);
+    for (const float z : {1e-30f, 1e-6f, 1e30f, std::numeric_limits<float>::max()}) {
+        Toy absurd(2.0f, 20, 10);
+        absurd.depth[15 * absurd.w + 25] = z;
+        std::vector<std::int32_t> pixels{15 * absurd.w + 25};
+        float batched[3], one[3];
+        forest.classify_pixels(absurd.depth.data(), nullptr, absurd.w, absurd.h, pixels.data(), 1, batched);
+        forest.classify_pixel(absurd.depth.data(), nullptr, absurd.w, absurd.h, 25, 15, one);
+        EXPECT_NEAR(batched[0] + batched[1] + batched[2], 1.0f, 0.02f) << "z = " << z;
+        for (int c = 0; c < 3; ++c) EXPECT_EQ(one[c], batched[c]) << "z = " << z;
     }
 }
