@@ -68,8 +68,8 @@ def main() -> int:
                                             500, 2, 16, 50, 10, 40, 65.0, 1, args.threads)
         validation = render_labelled_images(150, seed=validation_seed, poses=poses, bodies=bodies,
                                             mirror_share=mirror)
-        bandwidth, push_back = learn_proposal(forest, validation, K, dict(DEFAULT_PROPOSAL))
-        model = TrackerModel(forest, push_back, bandwidth)
+        bandwidth, push_back, vertical = learn_proposal(forest, validation, K, dict(DEFAULT_PROPOSAL))
+        model = TrackerModel(forest, push_back, bandwidth, vertical_offset_m=vertical)
         scores = evaluate(BodyTracker(model, smoothing=False), test, K)
         result["mixes"][name] = {k: scores[k] for k in ("pixel_accuracy", "mean_per_class_accuracy", "joint_map",
                                                         "mean_error_mm")}

@@ -4,6 +4,8 @@ in test_tracking_accuracy.py (it needs ../shared/data)."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -141,6 +143,7 @@ def test_model_file_round_trips_bit_exactly(tmp_path):
     again = TrackerModel.load(path)
     assert again.to_bytes() == model.to_bytes() == path.read_bytes()
     assert again.push_back_m == model.push_back_m and again.training == {"toy": True}
+    assert again.vertical_offset_m == model.vertical_offset_m
     depth = scene_depth([(-0.2, 0.2, 2.5, 1.75)])
     a = np.zeros(K.shape + (len(PARTS),), np.float32)
     b = np.zeros_like(a)
@@ -148,6 +151,30 @@ def test_model_file_round_trips_bit_exactly(tmp_path):
     again.forest.classify(depth, None, b)
     assert np.array_equal(a, b)
     assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind
+
+
+def test_vertical_offset_moves_the_joints_down_and_old_files_read_as_zero():
+    model = toy_model()
+    depth = scene_depth([(-0.2, 0.2, 2.5, 1.75)])
+    _, plain = BodyTracker(model, smoothing=False).propose(depth, K)
+    head = JOINTS.index("head")
+    offset = [0.0] * len(JOINTS)
+    offset[head] = 0.07
+    moved_model = TrackerModel(model.forest, model.push_back_m, model.bandwidth_m, model.proposal, {}, offset)
+    _, moved = BodyTracker(moved_model, smoothing=False).propose(depth, K)
+    assert np.allclose(moved[0][1][head], plain[0][1][head] + [0, 0.07, 0])
+    others = [j for j in range(len(JOINTS)) if j != head]
+    assert np.array_equal(moved[0][1][others], plain[0][1][others], equal_nan=True)
+    # a file written before the offset existed: its metadata lacks the key
+    data = moved_model.to_bytes()
+    n = int.from_bytes(data[8:12], "little")
+    meta = json.loads(data[12:12 + n])
+    del meta["vertical_offset_m"]
+    text = json.dumps(meta).encode()
+    old = TrackerModel.from_bytes(MAGIC + len(text).to_bytes(4, "little") + text + data[12 + n:])
+    assert old.vertical_offset_m == [0.0] * len(JOINTS)
+    with pytest.raises(ValueError, match="vertical_offset_m"):
+        TrackerModel(model.forest, model.push_back_m, vertical_offset_m=[0.0, 0.1])
 
 
 def test_damaged_model_files_give_clear_errors(tmp_path):

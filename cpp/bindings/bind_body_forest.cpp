@@ -30,7 +30,7 @@ void bind_body_forest(nb::module_& m) {
             "train",
             [](std::vector<Depth> depths, std::vector<Labels> labels, int classes, int pixels_per_image,
                int trees, int max_depth, int candidate_features, int candidate_thresholds, int min_samples,
-               float max_offset_px_m, std::uint64_t seed, int threads) {
+               float max_offset_px_m, std::uint64_t seed, int threads, bool balance_classes) {
                 if (depths.size() != labels.size()) {
                     throw std::invalid_argument("labels: expected one label image per depth image");
                 }
@@ -52,12 +52,13 @@ void bind_body_forest(nb::module_& m) {
                 params.max_offset_px_m = max_offset_px_m;
                 params.seed = seed;
                 params.threads = threads;
+                params.balance_classes = balance_classes;
                 nb::gil_scoped_release release;
                 return BodyPartForest::train(images, classes, pixels_per_image, params);
             },
             "depths"_a, "labels"_a, "classes"_a, "pixels_per_image"_a, "trees"_a, "max_depth"_a,
             "candidate_features"_a, "candidate_thresholds"_a, "min_samples"_a, "max_offset_px_m"_a, "seed"_a,
-            "threads"_a)
+            "threads"_a, "balance_classes"_a = false)
         .def_prop_ro("classes", &BodyPartForest::classes)
         .def_prop_ro("tree_count", &BodyPartForest::tree_count)
         .def_prop_ro("node_count", &BodyPartForest::node_count)

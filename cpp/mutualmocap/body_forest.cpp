@@ -73,6 +73,53 @@ double entropy(const std::vector<double>& histogram, double total) {
     return h;
 }
 
+// A training image's body alone: the bounding box of its body pixels, holding each body
+// pixel's depth and 0 elsewhere. Probes read it exactly as they read the whole image with the
+// labels as mask (everything outside the box is off the body), but the boxes of thousands of
+// images are a tenth of their size, so far more of them stay in cache.
+struct BodyCrop {
+    std::vector<float> depth;  // box_w x box_h
+    int x0 = 0, y0 = 0, box_w = 0, box_h = 0;
+    int width = 0, height = 0;  // the whole image's size
+};
+
+inline float probe_crop(const BodyCrop& c, float px, float py) {
+    const float rx = px + 0.5f, ry = py + 0.5f;  // the same pixel as probe() on the whole image
+    if (!(rx >= 0.0f && ry >= 0.0f && rx < static_cast<float>(c.width) && ry < static_cast<float>(c.height))) {
+        return kForestBackgroundM;
+    }
+    const int x = static_cast<int>(rx) - c.x0;
+    const int y = static_cast<int>(ry) - c.y0;
+    if (x < 0 || y < 0 || x >= c.box_w || y >= c.box_h) return kForestBackgroundM;
+    const float d = c.depth[static_cast<std::size_t>(y) * c.box_w + x];
+    return d > 0.0f ? d : kForestBackgroundM;
+}
+
+BodyCrop crop_body(const LabelledImage& im) {
+    BodyCrop c;
+    c.width = im.width;
+    c.height = im.height;
+    int x0 = im.width, y0 = im.height, x1 = -1, y1 = -1;
+    auto on_body = [&](std::size_t p) { return im.labels[p] != 0 && im.depth[p] > 0.0f; };
+    for (int y = 0; y < im.height; ++y) {
+        for (int x = 0; x < im.width; ++x) {
+            if (!on_body(static_cast<std::size_t>(y) * im.width + x)) continue;
+            x0 = std::min(x0, x); x1 = std::max(x1, x);
+            y0 = std::min(y0, y); y1 = std::max(y1, y);
+        }
+    }
+    if (x1 < 0) return c;  // no body: every probe reads background
+    c.x0 = x0; c.y0 = y0; c.box_w = x1 - x0 + 1; c.box_h = y1 - y0 + 1;
+    c.depth.assign(static_cast<std::size_t>(c.box_w) * c.box_h, 0.0f);
+    for (int y = y0; y <= y1; ++y) {
+        for (int x = x0; x <= x1; ++x) {
+            const std::size_t p = static_cast<std::size_t>(y) * im.width + x;
+            if (on_body(p)) c.depth[static_cast<std::size_t>(y - y0) * c.box_w + (x - x0)] = im.depth[p];
+        }
+    }
+    return c;
+}
+
 struct Sample {
     std::int32_t image;
     std::int32_t x, y;
@@ -173,10 +220,32 @@ BodyPartForest BodyPartForest::train(const std::vector<LabelledImage>& images, i
         }
         Random r = random_for(params.seed, 0x5a, i);
         const std::size_t keep = std::min<std::size_t>(body.size(), static_cast<std::size_t>(pixels_per_image));
-        for (std::size_t k = 0; k < keep; ++k) {  // a partial Fisher–Yates shuffle
-            std::swap(body[k], body[k + r.below(body.size() - k)]);
-            const int p = body[k];
+        auto take = [&](int p) {
             samples.push_back({static_cast<std::int32_t>(i), p % im.width, p / im.width, im.depth[p], im.labels[p]});
+        };
+        if (!params.balance_classes) {
+            for (std::size_t k = 0; k < keep; ++k) {  // a partial Fisher–Yates shuffle
+                std::swap(body[k], body[k + r.below(body.size() - k)]);
+                take(body[k]);
+            }
+            continue;
+        }
+        // Balanced: each part's pixels shuffled, then taken one per part in turn (parts in label
+        // order) until `keep` are taken, so a wrist gets as many samples as the torso where it
+        // has them. Small parts are what the per-class accuracy and the joints need.
+        std::vector<std::vector<std::int32_t>> by_part(static_cast<std::size_t>(classes));
+        for (const std::int32_t p : body) by_part[im.labels[p]].push_back(p);
+        for (auto& part : by_part) {
+            for (std::size_t k = 0; k + 1 < part.size(); ++k) std::swap(part[k], part[k + r.below(part.size() - k)]);
+        }
+        std::size_t taken = 0;
+        for (std::size_t round = 0; taken < keep; ++round) {
+            for (const auto& part : by_part) {
+                if (round < part.size() && taken < keep) {
+                    take(part[round]);
+                    ++taken;
+                }
+            }
         }
     }
     if (samples.empty()) throw std::invalid_argument("images: expected body pixels (labels > 0 with depth), found none");
@@ -184,9 +253,13 @@ BodyPartForest BodyPartForest::train(const std::vector<LabelledImage>& images, i
     BodyPartForest forest;
     forest.classes_ = classes;
     ThreadPool pool(params.threads);
+    std::vector<BodyCrop> crops;
+    crops.reserve(images.size());
+    for (const LabelledImage& im : images) crops.push_back(crop_body(im));
     auto value_of = [&](const Sample& s, const float u[2], const float v[2]) {
-        const LabelledImage& im = images[static_cast<std::size_t>(s.image)];
-        return feature(im.depth, im.labels, im.width, im.height, s.x, s.y, s.depth, u, v);
+        const BodyCrop& c = crops[static_cast<std::size_t>(s.image)];
+        const float inv = 1.0f / s.depth;  // as feature() computes it
+        return probe_crop(c, s.x + u[0] * inv, s.y + u[1] * inv) - probe_crop(c, s.x + v[0] * inv, s.y + v[1] * inv);
     };
     std::vector<std::int32_t> order(samples.size());
     for (int tree = 0; tree < params.trees; ++tree) {
@@ -233,17 +306,45 @@ BodyPartForest BodyPartForest::train(const std::vector<LabelledImage>& images, i
                 }
                 std::vector<float> values(count);
                 for (std::size_t k = 0; k < count; ++k) values[k] = value_of(samples[order[job.begin + k]], split.u, split.v);
-                std::vector<double> left(static_cast<std::size_t>(classes));
-                for (int t = 0; t < params.candidate_thresholds; ++t) {
-                    const float threshold = values[r.below(count)];
-                    std::fill(left.begin(), left.end(), 0.0);
-                    double left_count = 0.0;
-                    for (std::size_t k = 0; k < count; ++k) {
-                        if (values[k] < threshold) {
-                            left[samples[order[job.begin + k]].label] += 1.0;
-                            left_count += 1.0;
-                        }
+                // The thresholds, then one pass that bins every sample between the sorted
+                // distinct thresholds: the left histogram of each threshold is a prefix sum of
+                // the bins. Counts are whole numbers, so this gives exactly the histograms of
+                // one pass per threshold, at a fraction of the cost.
+                const int thresholds = params.candidate_thresholds;
+                std::vector<float> drawn(static_cast<std::size_t>(thresholds));
+                for (float& t : drawn) t = values[r.below(count)];
+                std::vector<float> sorted(drawn);
+                std::sort(sorted.begin(), sorted.end());
+                sorted.erase(std::unique(sorted.begin(), sorted.end()), sorted.end());
+                const std::size_t bins = sorted.size() + 1;
+                std::vector<double> binned(bins * static_cast<std::size_t>(classes), 0.0);
+                for (std::size_t k = 0; k < count; ++k) {
+                    // the bin: how many thresholds are <= the value (value < sorted[i] for i >= bin)
+                    const std::size_t bin =
+                        static_cast<std::size_t>(std::upper_bound(sorted.begin(), sorted.end(), values[k]) - sorted.begin());
+                    binned[bin * static_cast<std::size_t>(classes) + samples[order[job.begin + k]].label] += 1.0;
+                }
+                // left of sorted[i]: the bins 0..i
+                std::vector<double> prefix(sorted.size() * static_cast<std::size_t>(classes));
+                std::vector<double> prefix_count(sorted.size());
+                std::vector<double> running(static_cast<std::size_t>(classes), 0.0);
+                for (std::size_t i = 0; i < sorted.size(); ++i) {
+                    double n = 0.0;
+                    for (int c = 0; c < classes; ++c) {
+                        running[static_cast<std::size_t>(c)] += binned[i * static_cast<std::size_t>(classes) + c];
+                        prefix[i * static_cast<std::size_t>(classes) + c] = running[static_cast<std::size_t>(c)];
+                        n += running[static_cast<std::size_t>(c)];
                     }
+                    prefix_count[i] = n;
+                }
+                std::vector<double> left(static_cast<std::size_t>(classes));
+                for (int t = 0; t < thresholds; ++t) {  // in the order drawn: ties go to the first
+                    const float threshold = drawn[static_cast<std::size_t>(t)];
+                    const std::size_t i =
+                        static_cast<std::size_t>(std::lower_bound(sorted.begin(), sorted.end(), threshold) - sorted.begin());
+                    std::copy(prefix.begin() + static_cast<std::ptrdiff_t>(i * classes),
+                              prefix.begin() + static_cast<std::ptrdiff_t>((i + 1) * classes), left.begin());
+                    const double left_count = prefix_count[i];
                     const double right_count = static_cast<double>(count) - left_count;
                     if (left_count == 0.0 || right_count == 0.0) continue;
                     std::vector<double> right(histogram);

@@ -21,6 +21,7 @@ struct ForestParams {
     int candidate_thresholds = 20;   // thresholds tried per offset pair
     int min_samples = 20;            // a node with fewer pixels becomes a leaf
     float max_offset_px_m = 65.0f;   // offsets u, v drawn in [-max, max]^2 pixel-metres
+    bool balance_classes = false;    // draw each image's pixels evenly across its parts
     std::uint64_t seed = 1;
     int threads = 1;
 };

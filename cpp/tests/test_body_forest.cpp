@@ -178,3 +178,32 @@ TEST(BodyForest, AbsurdDepthsSendProbesOffTheImageWithoutOverflow) {
         for (int c = 0; c < 3; ++c) EXPECT_EQ(one[c], batched[c]) << "z = " << z;
     }
 }
+
+TEST(BodyForest, BalancedSamplingDrawsEachPartEvenly) {
+    // One image: 600 pixels of part 1 and 20 of part 2. A forest whose root is its only leaf
+    // (min_samples above the sample count) stores the drawn pixels' histogram, so it shows what
+    // was drawn: 40 pixels, evenly (20 + 20) when balanced, about 1:30 when not.
+    std::vector<float> depth(64 * 48, 0.0f);
+    std::vector<std::uint8_t> labels(64 * 48, 0);
+    for (int p = 0; p < 620; ++p) {
+        depth[p] = 2.0f;
+        labels[p] = p < 600 ? 1 : 2;
+    }
+    std::vector<LabelledImage> images{{depth.data(), labels.data(), 64, 48}};
+    ForestParams params;
+    params.trees = 1;
+    params.min_samples = 1000;
+    for (const bool balanced : {false, true}) {
+        params.balance_classes = balanced;
+        const BodyPartForest forest = BodyPartForest::train(images, 3, 40, params);
+        ASSERT_EQ(forest.node_count(), 1u);
+        float p[3];
+        forest.classify_pixel(depth.data(), nullptr, 64, 48, 0, 0, p);
+        if (balanced) {
+            EXPECT_NEAR(p[1], 0.5f, 0.003f);
+            EXPECT_NEAR(p[2], 0.5f, 0.003f);
+        } else {
+            EXPECT_LT(p[2], 0.15f);  // expected share 20/620: about 1 of the 40
+        }
+    }
+}

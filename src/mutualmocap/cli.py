@@ -104,13 +104,14 @@ def _parser() -> argparse.ArgumentParser:
         "CMU clips from --mocap except the held-out test clips, blends, random poses within joint "
         "limits, conversation motion, mirrored, every facing direction; the sensor's noise model; "
         "a level camera at 0.9-1.8 m, people 1.5-3.5 m away), trains the forest and learns the "
-        "joints' push-back, and writes the model file (docs/model-card.md). The shipped model is "
-        "made by this command with the options the model card gives.")
+        "joint proposals (bandwidth, push-back, vertical offset), and writes the model file "
+        "(docs/model-card.md). The shipped model is made by this command with the options the model "
+        "card gives.")
     train.add_argument("--out", type=Path, required=True, help="the model file to write")
     train.add_argument("--mocap", type=Path, action="append", default=[],
                        help="folder of CMU BVH clips (repeatable; default: procedural poses only)")
     train.add_argument("--body-assets", type=Path, help="MakeHuman assets folder (default: capsule bodies only)")
-    train.add_argument("--images", type=int, default=8000, help="training images (default: %(default)s)")
+    train.add_argument("--images", type=int, default=16000, help="training images (default: %(default)s)")
     train.add_argument("--validation-images", type=int, default=300,
                        help="images for learning the push-back (default: %(default)s)")
     train.add_argument("--seed", type=int, default=1, help="random seed (default: %(default)s)")
@@ -124,6 +125,9 @@ def _parser() -> argparse.ArgumentParser:
     train.add_argument("--thresholds", type=int, default=10,
                        help="candidate thresholds per offset pair (default: %(default)s)")
     train.add_argument("--threads", type=int, default=2, help="training threads (default: %(default)s)")
+    train.add_argument("--uniform-pixels", action="store_true",
+                       help="draw each image's training pixels uniformly over the body, not evenly across "
+                       "its parts (for comparison; the shipped model balances the parts)")
     train.add_argument("--augment-rotation", action="store_true",
                        help="cameras with any roll (±90°) and pitch (±60°) instead of a level camera: the "
                        "augmentation experiment's model, not the shipped one")
@@ -266,7 +270,7 @@ def _train(args) -> int:
     cameras = CameraRange(pitch_deg=60.0, roll_deg=90.0) if args.augment_rotation else CameraRange()
     settings = ForestSettings(trees=args.trees, max_depth=args.depth, pixels_per_image=args.pixels,
                               candidate_features=args.features, candidate_thresholds=args.thresholds,
-                              min_samples=args.min_samples)
+                              min_samples=args.min_samples, balance_classes=not args.uniform_pixels)
     bars: dict[str, _Progress] = {}
 
     def progress(stage: str, done: int, total: int) -> None:

@@ -5,7 +5,7 @@ an RGB or a vendor tracker can plug in later). :class:`BodyTracker` runs, per fr
 
 1. person segmentation (:class:`~.segmentation.PersonSegmenter`, C++);
 2. per person, body-part classification and weighted mean shift per joint with a learned
-   push-back (:cpp:class:`JointProposer`, C++);
+   push-back (:cpp:class:`JointProposer`, C++) and a learned vertical offset;
 3. the skeleton step (here): a track id per person kept across frames by the nearest
    centroid, bone lengths learned per track and joints that break them marked unsupported,
    unsupported joints held at their last estimate (or their parent joint), and a One Euro
@@ -124,6 +124,7 @@ class BodyTracker(Tracker):
         elif not isinstance(model, TrackerModel):
             model = TrackerModel.load(model)
         self.model = model
+        self._vertical_offset = np.asarray(model.vertical_offset_m, np.float64)
         self.smoothing = bool(smoothing)
         self.min_cutoff_hz, self.beta = min_cutoff_hz, beta
         OneEuroFilter(min_cutoff_hz, beta)  # checks the parameters now
@@ -170,7 +171,9 @@ class BodyTracker(Tracker):
             joints = np.empty((len(JOINTS), 3), np.float32)
             confidence = np.empty(len(JOINTS), np.float32)
             proposer.propose(depth_m, labels, s.id, *s.box, joints, confidence)
-            found.append((s, joints.astype(np.float64), confidence.astype(np.float64)))
+            joints = joints.astype(np.float64)
+            joints[:, 1] += self._vertical_offset  # NaN (no vote) stays NaN
+            found.append((s, joints, confidence.astype(np.float64)))
         return labels, found
 
     def track(self, depth_m, intrinsics: Intrinsics, timestamp_ns: int) -> list[TrackedPerson]:

@@ -3,9 +3,9 @@
 Layout (docs/forest-format.md, "Tracker model"): the 8 bytes ``MMTRACK1``, a little-endian
 uint32 n, n bytes of UTF-8 JSON (the metadata below), then the forest in its own checksummed
 format. The metadata: ``parts`` and ``joints`` (the label and joint names, which must match
-this package's), ``push_back_m`` and ``bandwidth_m`` (per joint, learned), ``proposal`` (the
-other joint-proposal parameters) and ``training`` (what made it: data, seeds,
-hyper-parameters). Writing goes to a
+this package's), ``push_back_m``, ``bandwidth_m`` and ``vertical_offset_m`` (per joint,
+learned; a file without the last reads as zeros), ``proposal`` (the other joint-proposal
+parameters) and ``training`` (what made it: data, seeds, hyper-parameters). Writing goes to a
 temporary file that is renamed into place, so a failed write leaves no half-written model.
 """
 
@@ -51,6 +51,8 @@ class TrackerModel:
     bandwidth_m: list[float] = field(default_factory=lambda: [DEFAULT_BANDWIDTH_M] * len(JOINTS))
     proposal: dict = field(default_factory=lambda: dict(DEFAULT_PROPOSAL))
     training: dict = field(default_factory=dict)
+    # per joint, metres added to the joint's y (down, in a level image) after the push-back
+    vertical_offset_m: list[float] = field(default_factory=lambda: [0.0] * len(JOINTS))
 
     def __post_init__(self) -> None:
         if len(self.push_back_m) != len(JOINTS):
@@ -60,6 +62,10 @@ class TrackerModel:
                              f"got {self.forest.classes}")
         if not all(isinstance(v, float) and math.isfinite(v) and abs(v) <= 0.5 for v in self.push_back_m):
             raise ValueError(f"push_back_m: expected finite distances within 0.5 m, got {self.push_back_m}")
+        if len(self.vertical_offset_m) != len(JOINTS) or not all(
+                isinstance(v, float) and math.isfinite(v) and abs(v) <= 0.5 for v in self.vertical_offset_m):
+            raise ValueError(f"vertical_offset_m: expected {len(JOINTS)} finite distances within 0.5 m, got "
+                             f"{self.vertical_offset_m}")
         if len(self.bandwidth_m) != len(JOINTS) or not all(
                 isinstance(v, float) and 0.005 <= v <= 1.0 for v in self.bandwidth_m):
             raise ValueError(f"bandwidth_m: expected {len(JOINTS)} kernel widths in [0.005, 1] m, got "
@@ -73,7 +79,8 @@ class TrackerModel:
 
     def to_bytes(self) -> bytes:
         meta = json.dumps({"parts": list(PARTS), "joints": list(JOINTS), "push_back_m": list(self.push_back_m),
-                           "bandwidth_m": list(self.bandwidth_m), "proposal": self.proposal, "training": self.training}, sort_keys=True).encode()
+                           "bandwidth_m": list(self.bandwidth_m), "vertical_offset_m": list(self.vertical_offset_m),
+                           "proposal": self.proposal, "training": self.training}, sort_keys=True).encode()
         return MAGIC + struct.pack("<I", len(meta)) + meta + self.forest.serialize()
 
     def save(self, path) -> None:
@@ -107,7 +114,8 @@ class TrackerModel:
             proposal = dict(DEFAULT_PROPOSAL)
             proposal.update(meta.get("proposal", {}))
             return cls(forest, [float(v) for v in meta["push_back_m"]], [float(v) for v in meta["bandwidth_m"]],
-                       proposal, dict(meta.get("training", {})))
+                       proposal, dict(meta.get("training", {})),
+                       [float(v) for v in meta.get("vertical_offset_m", [0.0] * len(JOINTS))])
         except (KeyError, TypeError, ValueError) as error:
             raise ValueError(f"{source}: damaged tracker model metadata ({error})") from None
 

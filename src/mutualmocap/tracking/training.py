@@ -9,8 +9,9 @@
 3. Images: :func:`~.labelled_images.render_labelled_images` at the sensor's resolution, with
    its noise model, cut out by the tracker's segmenter.
 4. The forest (C++, multi-threaded, deterministic for the seed), then per joint the mean-shift
-   bandwidth and the push-back (how far the true joint lies behind the mean-shift mode along
-   the viewing ray), learned on separate validation images (:func:`learn_proposal`).
+   bandwidth, the push-back (how far the true joint lies behind the mean-shift mode along
+   the viewing ray) and the vertical offset (how far below it, the image being level), learned
+   on separate validation images (:func:`learn_proposal`).
 """
 
 from __future__ import annotations
@@ -45,7 +46,8 @@ class ForestSettings:
     candidate_features: int = 100
     candidate_thresholds: int = 10
     min_samples: int = 40
-    max_offset_px_m: float = 65.0
+    max_offset_px_m: float = 100.0
+    balance_classes: bool = True     # each image's pixels drawn evenly across its parts
 
 
 def make_bodies(body_assets, seed: int, count: int = 8) -> list:
@@ -75,20 +77,25 @@ BANDWIDTHS_M = (0.04, 0.06, 0.1, 0.15, 0.25)
 
 
 def learn_proposal(forest, images: Sequence[LabelledImage], intrinsics, proposal: dict,
-                   bandwidths_m: Sequence[float] = BANDWIDTHS_M) -> tuple[list[float], list[float]]:
-    """Per joint, the mean-shift bandwidth and the push-back, learned on validation images.
+                   bandwidths_m: Sequence[float] = BANDWIDTHS_M) -> tuple[list[float], list[float], list[float]]:
+    """Per joint, the mean-shift bandwidth, the push-back and the vertical offset, learned on
+    validation images.
 
     For each candidate bandwidth the proposals are made without push-back; a joint's push-back
     for that bandwidth is the median distance along the viewing ray from the mode to the true
-    joint, over visible joints whose mode is within 0.3 m. The bandwidth kept is the one whose
-    pushed-back proposals have the lowest mean error (each error capped at 0.3 m, so that a
-    left/right swap counts as a miss, not as its size). Returns (bandwidth_m, push_back_m)."""
+    joint, over visible joints whose mode is within 0.3 m, and its vertical offset the median
+    of the true joint's y less the pushed-back mode's over the same joints (the image is level,
+    so y is the vertical: a joint whose part region's surface centre lies above or below it,
+    such as the neck, is moved by this). The bandwidth kept is the one whose moved proposals
+    have the lowest mean error (each error capped at 0.3 m, so that a left/right swap counts as
+    a miss, not as its size). Returns (bandwidth_m, push_back_m, vertical_offset_m)."""
     from .body_tracker import BodyTracker  # the proposer set-up lives there
 
     joints_n = len(JOINTS)
     best_error = np.full(joints_n, np.inf)
     bandwidth = [float(bandwidths_m[0])] * joints_n
     push_back = [0.0] * joints_n
+    vertical = [0.0] * joints_n
     for b in bandwidths_m:
         model = TrackerModel(forest, [0.0] * joints_n, [float(b)] * joints_n, proposal)
         tracker = BodyTracker(model, smoothing=False)
@@ -111,17 +118,20 @@ def learn_proposal(forest, images: Sequence[LabelledImage], intrinsics, proposal
             behind = np.linalg.norm(truth, axis=1) - np.linalg.norm(mode, axis=1)
             push = float(np.clip(np.median(behind[near]), -0.5, 0.5)) if near.any() else 0.0
             pushed = mode * (1.0 + push / np.linalg.norm(mode, axis=1))[:, None]
+            drop = float(np.clip(np.median((truth - pushed)[near, 1]), -0.5, 0.5)) if near.any() else 0.0
+            pushed[:, 1] += drop
             error = float(np.minimum(np.linalg.norm(pushed - truth, axis=1), 0.3).mean())
             if error < best_error[j]:
                 best_error[j] = error
                 bandwidth[j] = float(b)
                 push_back[j] = round(push, 4)
-    return bandwidth, push_back
+                vertical[j] = round(drop, 4)
+    return bandwidth, push_back, vertical
 
 
 def learn_proposal_for(forest, *, mocap_dirs: Sequence[Path], body_assets: Path | None, seed: int,
                        cameras: CameraRange = CameraRange(), sensor: str = "xtion-pro-live",
-                       validation_images: int = 300, progress=None) -> tuple[list[float], list[float]]:
+                       validation_images: int = 300, progress=None) -> tuple[list[float], list[float], list[float]]:
     """:func:`learn_proposal` on the validation images that :func:`train_model` renders for
     ``seed`` (the same clips and bodies, another image seed)."""
     from ..camera import sensor_profile
@@ -165,7 +175,7 @@ def train_model(*, mocap_dirs: Sequence[Path], body_assets: Path | None, images:
     forest = _core.BodyPartForest.train(
         [im.depth_m for im in train], [im.labels for im in train], len(PARTS), settings.pixels_per_image,
         settings.trees, settings.max_depth, settings.candidate_features, settings.candidate_thresholds,
-        settings.min_samples, settings.max_offset_px_m, seed, threads)
+        settings.min_samples, settings.max_offset_px_m, seed, threads, settings.balance_classes)
     trained = time.perf_counter()
     del train
     log(f"trained in {trained - rendered:.0f} s: {forest.node_count} nodes")
@@ -174,11 +184,12 @@ def train_model(*, mocap_dirs: Sequence[Path], body_assets: Path | None, images:
         temporary.write_bytes(forest.serialize())
         temporary.replace(checkpoint)
         log(f"forest saved to {checkpoint}")
-    bandwidth, push_back = learn_proposal_for(forest, mocap_dirs=mocap_dirs, body_assets=body_assets, seed=seed,
+    bandwidth, push_back, vertical = learn_proposal_for(forest, mocap_dirs=mocap_dirs, body_assets=body_assets, seed=seed,
                                               cameras=cameras, sensor=sensor, validation_images=validation_images,
                                               progress=bar("learning the joint proposals", validation_images))
     log("bandwidth per joint (m): " + ", ".join(f"{j} {b}" for j, b in zip(JOINTS, bandwidth)))
     log("push-back per joint (m): " + ", ".join(f"{j} {p}" for j, p in zip(JOINTS, push_back)))
+    log("vertical offset per joint (m): " + ", ".join(f"{j} {v}" for j, v in zip(JOINTS, vertical)))
     training = {
         "images": images, "validation_images": validation_images, "seed": seed, "sensor": sensor,
         "threads": threads, "forest": asdict(settings), "cameras": asdict(cameras),
@@ -187,7 +198,7 @@ def train_model(*, mocap_dirs: Sequence[Path], body_assets: Path | None, images:
         "body_assets": Path(body_assets).name if body_assets is not None else None,
         "bodies": len(bodies), "seconds": round(time.perf_counter() - start, 1),
     }
-    return TrackerModel(forest, push_back, bandwidth, dict(DEFAULT_PROPOSAL), training)
+    return TrackerModel(forest, push_back, bandwidth, dict(DEFAULT_PROPOSAL), training, vertical)
 
 
 def held_out_images(count: int, *, mocap_dirs: Sequence[Path], body_assets: Path | None, seed: int = 7,
