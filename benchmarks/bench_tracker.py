@@ -11,6 +11,8 @@ training's, Xtion noise model at 320×240, people 1.5–3.5 m away:
   30, 60, 90; for the shipped model and, with ``--augmented-model``, the model trained with
   full roll/pitch augmentation.
 
+``level_by_facing``: the level figures split by the person's facing (0°: towards the camera).
+
 Speed, one thread, whole sensor frames (floor and person) at 320×240: segmentation,
 classification + joint proposals, the skeleton step, and all of ``BodyTracker.track``. No open
 peer exists (NiTE is closed and gone); the issue's reference is the Kinect's ~200 frames/s on
@@ -65,6 +67,7 @@ def main() -> int:
 
     level = held_out_images(args.images, mocap_dirs=mocap, body_assets=assets, keep_full=True)
     result["level"] = {name: evaluate(t, level, K) for name, t in models.items()}
+    result["level_by_facing"] = by_facing(models["shipped"], level, K)
     curve: dict = {}
     for axis in ("roll_deg", "pitch_deg"):
         for angle in ANGLES:
@@ -84,6 +87,24 @@ def main() -> int:
     if args.out is not None:
         args.out.write_text(text + "\n")
     return 0
+
+
+def by_facing(tracker, images, K) -> dict:
+    """The level figures split by how far the person faces away from the camera: the angle
+    between the camera's x axis and the line from the right to the left shoulder, seen from
+    above (0°: facing the camera, 180°: the back to it)."""
+    left, right = mm.JOINT_NAMES.index("left_shoulder"), mm.JOINT_NAMES.index("right_shoulder")
+    angles = []
+    for image in images:
+        d = image.joints[left] - image.joints[right]
+        angles.append(abs(float(np.degrees(np.arctan2(d[2], d[0])))))
+    out = {}
+    for low, high in ((0, 45), (45, 90), (90, 135), (135, 180)):
+        chosen = [im for im, a in zip(images, angles) if low <= a < high or (high == 180 and a == 180)]
+        if chosen:
+            m = evaluate(tracker, chosen, K)
+            out[f"{low}-{high}"] = {k: m[k] for k in ("images", "mean_per_class_accuracy", "joint_map", "mean_error_mm")}
+    return out
 
 
 def speed(images, K, frames: int, model) -> dict:

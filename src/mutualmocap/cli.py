@@ -118,7 +118,7 @@ def _parser() -> argparse.ArgumentParser:
     train.add_argument("--trees", type=int, default=3, help="trees (default: %(default)s)")
     train.add_argument("--depth", type=int, default=20, help="maximum tree depth (default: %(default)s)")
     train.add_argument("--pixels", type=int, default=500, help="training pixels per image (default: %(default)s)")
-    train.add_argument("--min-samples", type=int, default=40,
+    train.add_argument("--min-samples", type=int, default=60,
                        help="a node with fewer training pixels becomes a leaf (default: %(default)s)")
     train.add_argument("--features", type=int, default=100,
                        help="candidate offset pairs per node (default: %(default)s)")

@@ -45,7 +45,7 @@ class ForestSettings:
     pixels_per_image: int = 500
     candidate_features: int = 100
     candidate_thresholds: int = 10
-    min_samples: int = 40
+    min_samples: int = 60
     max_offset_px_m: float = 100.0
     balance_classes: bool = True     # each image's pixels drawn evenly across its parts
 
