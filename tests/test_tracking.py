@@ -320,7 +320,8 @@ def test_cli_train_writes_a_model_that_tracks(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["tiny.mmtrack"]  # the checkpoint is gone
     model = TrackerModel.load(out)
     assert model.training["images"] == 12 and model.training["body_assets"] is None
-    assert len(model.bandwidth_m) == 15
+    assert model.training["forest"]["balance_classes"] is True
+    assert len(model.bandwidth_m) == 15 and len(model.vertical_offset_m) == 15
     people = BodyTracker(model).track(scene_depth([(-0.2, 0.2, 2.5, 1.75)]), K, 1)
     assert len(people) == 1
 
@@ -335,6 +336,15 @@ def test_cli_train_bad_arguments(tmp_path, args, match):
     result = run_cli("train", "--out", str(tmp_path / "m.mmtrack"), *args)
     assert result.returncode == 2 and match in result.stderr, result.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_train_uniform_pixels_is_recorded(tmp_path):
+    out = tmp_path / "uniform.mmtrack"
+    result = run_cli("train", "--out", str(out), "--images", "6", "--validation-images", "3", "--trees", "1",
+                     "--depth", "4", "--pixels", "50", "--features", "5", "--thresholds", "2", "--threads", "1",
+                     "--uniform-pixels")
+    assert result.returncode == 0, result.stderr
+    assert TrackerModel.load(out).training["forest"]["balance_classes"] is False
 
 
 def test_cli_train_out_in_a_missing_folder(tmp_path):
