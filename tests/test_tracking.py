@@ -5,6 +5,7 @@ in test_tracking_accuracy.py (it needs ../shared/data)."""
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -151,6 +152,9 @@ def test_model_file_round_trips_bit_exactly(tmp_path):
     again.forest.classify(depth, None, b)
     assert np.array_equal(a, b)
     assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask  # readable as any file the user writes
 
 
 def test_vertical_offset_moves_the_joints_down_and_old_files_read_as_zero():

@@ -65,5 +65,5 @@ def test_tracking_a_held_out_clip():
         errors.append(np.linalg.norm(person.joints - truth, axis=1)[visible])
     errors = np.concatenate(errors)
     assert ids == {1}  # one track all along
-    assert errors.mean() < 0.20, f"mean error of visible joints {errors.mean() * 1e3:.0f} mm"
-    assert np.median(errors) < 0.12
+    assert errors.mean() < 0.14, f"mean error of visible joints {errors.mean() * 1e3:.0f} mm"
+    assert np.median(errors) < 0.09  # the shipped model: 94 mm mean, 57 mm median

@@ -15,7 +15,7 @@ import json
 import math
 import os
 import struct
-import tempfile
+import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -87,13 +87,16 @@ class TrackerModel:
         path = Path(path)
         data = self.to_bytes()
         directory = path.parent if str(path.parent) else Path(".")
-        fd, temporary = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=directory)
+        # A fresh name in the same folder, created with the user's umask (mkstemp's 0600 would
+        # make a model that only its writer can read).
+        temporary = directory / f".{path.name}.{os.getpid()}.{uuid.uuid4().hex}.tmp"
         try:
+            fd = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
             with os.fdopen(fd, "wb") as f:
                 f.write(data)
             os.replace(temporary, path)
         except BaseException:
-            Path(temporary).unlink(missing_ok=True)
+            temporary.unlink(missing_ok=True)
             raise
 
     @classmethod
