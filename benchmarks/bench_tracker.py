@@ -103,7 +103,8 @@ def by_facing(tracker, images, K) -> dict:
         chosen = [im for im, a in zip(images, angles) if low <= a < high or (high == 180 and a == 180)]
         if chosen:
             m = evaluate(tracker, chosen, K)
-            out[f"{low}-{high}"] = {k: m[k] for k in ("images", "mean_per_class_accuracy", "joint_map", "mean_error_mm")}
+            out[f"{low}-{high}"] = {k: m[k] for k in ("images", "mean_per_class_accuracy", "joint_map",
+                                                       "mean_error_mm")}
     return out
 
 

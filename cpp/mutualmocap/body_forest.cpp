@@ -33,9 +33,9 @@ Random random_for(std::uint64_t seed, std::uint64_t a, std::uint64_t b) {
 }
 
 // The depth a probe reads: the pixel's depth where it is on the body (mask, or depth > 0 when
-// there is no mask), the background constant elsewhere, off the image included.
-// The probe's pixel is floor(p + 0.5); the range test comes first, in floats, so that the
-// conversion is a plain truncation (exact for non-negative values) and never overflows.
+// there is no mask), the background constant elsewhere, off the image included. The pixel is
+// floor(p + 0.5); the range test comes first, in floats, so that the conversion is a plain
+// truncation (exact for non-negative values) and never overflows.
 inline float probe(const float* depth, const std::uint8_t* mask, int w, int h, float px, float py) {
     const float rx = px + 0.5f, ry = py + 0.5f;
     if (!(rx >= 0.0f && ry >= 0.0f && rx < static_cast<float>(w) && ry < static_cast<float>(h))) {

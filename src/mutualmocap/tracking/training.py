@@ -184,9 +184,9 @@ def train_model(*, mocap_dirs: Sequence[Path], body_assets: Path | None, images:
         temporary.write_bytes(forest.serialize())
         temporary.replace(checkpoint)
         log(f"forest saved to {checkpoint}")
-    bandwidth, push_back, vertical = learn_proposal_for(forest, mocap_dirs=mocap_dirs, body_assets=body_assets, seed=seed,
-                                              cameras=cameras, sensor=sensor, validation_images=validation_images,
-                                              progress=bar("learning the joint proposals", validation_images))
+    bandwidth, push_back, vertical = learn_proposal_for(
+        forest, mocap_dirs=mocap_dirs, body_assets=body_assets, seed=seed, cameras=cameras, sensor=sensor,
+        validation_images=validation_images, progress=bar("learning the joint proposals", validation_images))
     log("bandwidth per joint (m): " + ", ".join(f"{j} {b}" for j, b in zip(JOINTS, bandwidth)))
     log("push-back per joint (m): " + ", ".join(f"{j} {p}" for j, p in zip(JOINTS, push_back)))
     log("vertical offset per joint (m): " + ", ".join(f"{j} {v}" for j, v in zip(JOINTS, vertical)))
