@@ -12,11 +12,14 @@ Variants (name: pixels drawn, probe offset range, vertical offset learned):
 - ``balanced, 65``: pixels evenly across each image's parts;
 - ``balanced, 100``: and offsets to 100 pixel·m (the shipped recipe);
 - ``uniform, 100`` and ``uniform, 130``: longer offsets without balancing;
-- ``2x images, half the pixels``: twice the images at 250 pixels each (as many samples).
+- ``2x images, half the pixels``: twice the images at 250 pixels each (as many samples);
+- ``balanced, 100, 2000 images`` and ``4000 images``: the shipped recipe on more images (the
+  learning curve).
 
 All use 1 000 of the images at 500 pixels each unless said, and forests smaller than the
 shipped one (2 trees, depth 16, 50 offset pairs × 10 thresholds) so that the seven fit in
-minutes; the figures compare recipes, they are not the shipped model's.
+minutes; the figures compare recipes, they are not the shipped model's. About 15 minutes on 2
+cores.
 """
 
 from __future__ import annotations
@@ -45,6 +48,8 @@ VARIANTS = {  # name: (images, pixels per image, balanced, offset range, vertica
     "uniform, 100": (1000, 500, False, 100.0, True),
     "uniform, 130": (1000, 500, False, 130.0, True),
     "2x images, half the pixels": (2000, 250, False, 65.0, True),
+    "balanced, 100, 2000 images": (2000, 500, True, 100.0, True),
+    "balanced, 100, 4000 images": (4000, 500, True, 100.0, True),
 }
 
 

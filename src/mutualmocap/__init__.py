@@ -7,6 +7,7 @@ from .camera import SENSOR_PROFILES, Intrinsics, SensorProfile, sensor_profile
 from .correction import BASE_POLICIES, FILL_MODES, CorrectedFrame, DepthCorrector, base_pose
 from .io.recording import RecordingWriter, open_recording
 from .tracking import JOINT_NAMES, BodyTracker, TrackedPerson, Tracker, TrackerModel
+from .node import CONDITIONS, LatestFrame, Node, NodeFrame, NodePerson
 from .geometry import (
     LEVEL_CAMERA_AXES,
     RIGID_TOLERANCE,
@@ -30,6 +31,11 @@ __all__ = [
     "BASE_POLICIES",
     "JOINT_NAMES",
     "BodyTracker",
+    "CONDITIONS",
+    "LatestFrame",
+    "Node",
+    "NodeFrame",
+    "NodePerson",
     "TrackedPerson",
     "Tracker",
     "TrackerModel",

@@ -42,7 +42,8 @@ def _parser() -> argparse.ArgumentParser:
         description="Renders a room with a standing person from a headset camera with the paper's "
         "roll and pitch, corrects it as the paper's three conditions (naive, transform, "
         "transform+fill), compares each with the true level view, times them, and writes "
-        "pictures and summary.json to --out. Body tracking and the session are not built yet.")
+        "pictures and summary.json to --out. It does not track bodies: `mutualmocap run` does, on "
+        "a recording.")
     demo.add_argument("--out", type=Path, default=Path("mutualmocap-demo"), help="output folder (default: %(default)s)")
     demo.add_argument("--sensor", default="xtion-pro-live", help="sensor profile (default: %(default)s; see `mutualmocap sensors`)")
     demo.add_argument("--roll", type=float, default=20.0, help="camera roll in degrees (default: %(default)s)")
@@ -133,6 +134,24 @@ def _parser() -> argparse.ArgumentParser:
                        "augmentation experiment's model, not the shipped one")
     train.add_argument("--sensor", default="xtion-pro-live", help="sensor profile with a noise model (default: %(default)s)")
     train.set_defaults(run=_train)
+
+    run = commands.add_parser(
+        "run", help="track every frame of a recording with the node and write the skeletons in the world",
+        description="Runs the per-headset node on each frame of RECORDING (a recording of "
+        "docs/recording-format.md, such as `mutualmocap synth` writes): the Base from the pose the "
+        "headset believes, the condition's correction, the body tracker, the joints moved to the "
+        "world. Writes one JSON line per frame to --out and prints a summary: people per frame, "
+        "milliseconds per stage, frames/s, and, where the recording holds true joints, the mean "
+        "error of the supported joints.")
+    run.add_argument("recording", type=Path, help="the recording (.mcap)")
+    run.add_argument("--out", type=Path, required=True, help="the JSON-lines file to write")
+    run.add_argument("--condition", choices=("naive", "transform", "transform+fill"), default="transform+fill",
+                     help="the paper's condition (default: %(default)s)")
+    run.add_argument("--fill-threshold", type=float, default=0.10,
+                     help="transform+fill: the depth difference above which pixels are not meshed, metres "
+                     "(default: %(default)s, as the paper)")
+    run.add_argument("--model", type=Path, help="tracker model file (default: the shipped one)")
+    run.set_defaults(run=_run)
 
     sensors = commands.add_parser("sensors", help="list the built-in sensor profiles")
     sensors.add_argument("--json", action="store_true", help="print JSON")
@@ -245,6 +264,72 @@ def _synth(args) -> int:
     frames = scenario.frame_count * len(scenario.nodes)
     print(f"wrote {len(paths)} recordings, {frames} frames in {elapsed:.1f} s "
           f"({frames / elapsed:.0f} frames/s): " + ", ".join(str(p) for p in paths))
+    return 0
+
+
+def _run(args) -> int:
+    import json
+    import os
+    import uuid
+
+    import numpy as np
+
+    from .io.recording import open_recording
+    from .node import STAGES, Node
+    from .skeleton import JOINTS
+    from .tracking import BodyTracker
+
+    if not args.recording.is_file():
+        raise FileNotFoundError(f"recording: expected a recording file, {args.recording} is not a file")
+    if not args.out.parent.is_dir() and str(args.out.parent):
+        raise FileNotFoundError(f"--out: the folder {args.out.parent} does not exist")
+    recording = open_recording(args.recording)
+    node = Node(recording.intrinsics, condition=args.condition, fill_threshold_m=args.fill_threshold,
+                tracker=BodyTracker(args.model))
+    torso = JOINTS.index("torso")
+    timings = {stage: [] for stage in STAGES + ("total",)}
+    people_seen, errors = [], []
+    progress = _Progress(f"run {args.condition}")
+    folder = args.out.parent if str(args.out.parent) else Path(".")
+    temporary = folder / f".{args.out.name}.{uuid.uuid4().hex}.partial"
+    try:
+        with open(temporary, "w") as out:
+            for frame in recording.frames():
+                result = node.process(frame.depth_m, frame.world_from_camera, frame.timestamp_ns)
+                for stage, ms in result.timings_ms.items():
+                    timings[stage].append(ms)
+                people_seen.append(len(result.people))
+                truths = list(frame.joints_in_world.items())
+                for person in result.people:
+                    if truths:  # the true person nearest by the torso, its visible joints
+                        pid, truth = min(truths, key=lambda t: np.linalg.norm(t[1][torso] - person.joints_in_world[torso]))
+                        use = person.supported & frame.joints_visible.get(pid, np.ones(len(JOINTS), bool))
+                        errors.extend(np.linalg.norm(person.joints_in_world[use] - truth[use], axis=1))
+                out.write(json.dumps({
+                    "index": frame.index, "timestamp_ns": result.timestamp_ns,
+                    "people": [{"track_id": p.track_id, "joints_in_world": np.round(p.joints_in_world, 5).tolist(),
+                                "confidence": np.round(p.confidence, 4).tolist(),
+                                "supported": p.supported.tolist()} for p in result.people],
+                    "timings_ms": {k: round(v, 4) for k, v in result.timings_ms.items()}}) + "\n")
+                progress(frame.index + 1, len(recording))
+        os.replace(temporary, args.out)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
+    finally:
+        progress.finish()
+    frames = len(people_seen)
+    if frames == 0:
+        print(f"wrote {args.out}: the recording has no frames")
+        return 0
+    mean = {stage: float(np.mean(v)) for stage, v in timings.items()}
+    print(f"wrote {args.out}: {frames} frames, condition {args.condition}, "
+          f"{np.mean(people_seen):.2f} people per frame")
+    print("ms per frame: " + ", ".join(f"{stage} {mean[stage]:.2f}" for stage in STAGES)
+          + f"; total {mean['total']:.2f} ({1e3 / mean['total']:.0f} frames/s)")
+    if errors:
+        print(f"mean error of the supported joints against the true ones: {np.mean(errors) * 1e3:.0f} mm "
+              f"({len(errors)} joints)")
     return 0
 
 
