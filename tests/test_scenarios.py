@@ -107,7 +107,10 @@ def test_cli_synth(tmp_path):
     result = run_cli("synth", "paper-table1", "--out", str(tmp_path), "--seconds", "0.2", "--rate", "10",
                      "--axis", "pitch")
     assert result.returncode == 0, result.stderr
-    assert "wrote 1 recordings" in result.stdout
+    assert "wrote 1 recordings" in result.stdout and "did not write" not in result.stderr
+    (tmp_path / "headset9.mcap").write_bytes(b"")  # as if left by an earlier run
+    again = run_cli("synth", "paper-table1", "--out", str(tmp_path), "--seconds", "0.2", "--rate", "10")
+    assert again.returncode == 0 and "did not write: headset9.mcap" in again.stderr
     bad = run_cli("synth", "duel", "--out", str(tmp_path))
     assert bad.returncode == 2 and "scenario: expected one of" in bad.stderr
     missing = run_cli("synth", "group", "--out", str(tmp_path), "--body-assets", str(tmp_path / "nowhere"))

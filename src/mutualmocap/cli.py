@@ -264,6 +264,12 @@ def _synth(args) -> int:
     frames = scenario.frame_count * len(scenario.nodes)
     print(f"wrote {len(paths)} recordings, {frames} frames in {elapsed:.1f} s "
           f"({frames / elapsed:.0f} frames/s): " + ", ".join(str(p) for p in paths))
+    # Recordings of an earlier run in the same folder stay (they are the user's); say so, so
+    # that nobody mistakes them for this scenario's.
+    written = {Path(p).resolve() for p in paths}
+    others = sorted(p.name for p in Path(args.out).glob("*.mcap") if p.resolve() not in written)
+    if others:
+        print(f"note: --out also holds recordings this run did not write: {', '.join(others)}", file=sys.stderr)
     return 0
 
 
