@@ -202,3 +202,49 @@ def test_run_tracks_makehuman_people_in_the_world(tmp_path):
     assert result.returncode == 0, result.stderr
     error_mm = float(result.stdout.split("true ones: ")[1].split(" mm")[0])
     assert error_mm < 110, result.stdout
+
+
+# --------------------------------------------------------------------------------------------
+# mutualmocap eval paper
+# --------------------------------------------------------------------------------------------
+
+def test_eval_paper_writes_results_with_the_documented_keys(tmp_path):
+    # a capsule subject, one axis and amplitude: the structure, not the figures
+    result = run_cli("eval", "paper", "--out", str(tmp_path), "--quick", "--axes", "roll", "--amplitudes", "20")
+    assert result.returncode == 0, result.stderr
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["protocol"]["threshold_px"] == 17.0 and results["protocol"]["body"] == "capsule"
+    cell = results["axes"]["roll"]["20"]
+    assert set(cell) == set(mm.CONDITIONS)
+    for condition in mm.CONDITIONS:
+        for joint in ("head", "left_hand", "right_hand", "left_foot", "right_foot"):
+            entry = cell[condition][joint]
+            assert set(entry) == {"frames", "frames_missed", "frames_over_threshold", "mean_error_px",
+                                  "mean_error_mm"}
+            assert 0 <= entry["frames_over_threshold"] <= entry["frames"] <= 151
+        assert results["conditions"][condition]["fps"] > 0
+    assert "roll 20°" in result.stdout and "frames/s" in result.stdout
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.json"]
+
+
+def test_eval_paper_bad_arguments(tmp_path):
+    result = run_cli("eval", "paper", "--out", str(tmp_path), "--amplitudes", "120")
+    assert result.returncode == 2 and "--amplitudes: expected degrees in (0, 90]" in result.stderr
+    result = run_cli("eval", "paper", "--out", str(tmp_path), "--body-assets", str(tmp_path / "none"))
+    assert result.returncode == 2 and "--body-assets" in result.stderr
+    result = run_cli("eval", "table", "--out", str(tmp_path))
+    assert result.returncode == 2 and "invalid choice" in result.stderr
+
+
+@pytest.mark.skipif(not ASSETS.is_dir(), reason=f"MakeHuman assets not found under {DATA} (shared data absent)")
+def test_eval_paper_quick_the_correction_helps_the_head_under_roll(tmp_path):
+    # the paper's claim on its clearest body part, loosely (docs/paper-experiment.md): under
+    # 30 degrees of roll, transform+fill cuts the head's frames over the threshold by >= 90 %
+    result = run_cli("eval", "paper", "--out", str(tmp_path), "--quick", "--axes", "roll", "--amplitudes", "30",
+                     "--body-assets", str(ASSETS))
+    assert result.returncode == 0, result.stderr
+    cell = json.loads((tmp_path / "results.json").read_text())["axes"]["roll"]["30"]
+    naive = cell["naive"]["head"]["frames_over_threshold"]
+    fixed = cell["transform+fill"]["head"]["frames_over_threshold"]
+    assert naive >= 3 and fixed <= 0.1 * naive, (naive, fixed)
+    assert cell["transform+fill"]["head"]["mean_error_mm"] < cell["naive"]["head"]["mean_error_mm"]

@@ -153,6 +153,27 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--model", type=Path, help="tracker model file (default: the shipped one)")
     run.set_defaults(run=_run)
 
+    evaluate = commands.add_parser(
+        "eval", help="run an experiment: `eval paper` is the paper's §5 on the synthetic world",
+        description="paper: the paper's experiment (§5). A standing subject, a tripod camera turned "
+        "by Table 1's sequence about each axis, the node under the three conditions; per body part "
+        "(head, hands, feet) the frames whose Eq. 7 error exceeds 17 px (at 320 wide), the mean "
+        "errors in pixels and millimetres, and each condition's frames/s, written to "
+        "--out/results.json (docs/paper-experiment.md). Not built yet: figures, the HTML report, "
+        "t-tests, the extensions beyond the paper.")
+    evaluate.add_argument("experiment", choices=("paper",), help="the experiment")
+    evaluate.add_argument("--out", type=Path, required=True, help="output folder")
+    evaluate.add_argument("--body-assets", type=Path, help="MakeHuman assets folder (default: a capsule body)")
+    evaluate.add_argument("--mocap", type=Path, help="folder of CMU BVH clips for the subject's motion")
+    evaluate.add_argument("--axes", nargs="+", choices=("pitch", "yaw", "roll"),
+                          help="rotation axes (default: pitch yaw roll; --quick: roll pitch)")
+    evaluate.add_argument("--amplitudes", nargs="+", type=float,
+                          help="Table 1 amplitudes in degrees (default: 10 30 60 90; --quick: 10 30)")
+    evaluate.add_argument("--quick", action="store_true", help="roll and pitch at 10 and 30 degrees, 15 frames/s")
+    evaluate.add_argument("--seed", type=int, default=0, help="random seed (default: %(default)s)")
+    evaluate.add_argument("--model", type=Path, help="tracker model file (default: the shipped one)")
+    evaluate.set_defaults(run=_eval)
+
     sensors = commands.add_parser("sensors", help="list the built-in sensor profiles")
     sensors.add_argument("--json", action="store_true", help="print JSON")
     sensors.set_defaults(run=_sensors)
@@ -336,6 +357,41 @@ def _run(args) -> int:
     if errors:
         print(f"mean error of the supported joints against the true ones: {np.mean(errors) * 1e3:.0f} mm "
               f"({len(errors)} joints)")
+    return 0
+
+
+def _eval(args) -> int:
+    from .node import CONDITIONS
+    from .paper_experiment import PAPER_JOINTS, over_threshold_reduction, run_paper_experiment
+
+    for name in ("body_assets", "mocap"):
+        folder = getattr(args, name)
+        if folder is not None and not folder.is_dir():
+            raise FileNotFoundError(f"--{name.replace('_', '-')}: expected a folder, {folder} is not a folder")
+    if args.seed < 0:
+        raise ValueError(f"--seed: expected a non-negative integer, got {args.seed}")
+    progress = _Progress("eval paper", unit="runs")
+    start = time.perf_counter()
+    try:
+        results = run_paper_experiment(args.out, body_assets=args.body_assets, mocap=args.mocap, axes=args.axes,
+                                       amplitudes=args.amplitudes, quick=args.quick, seed=args.seed,
+                                       tracker_model=args.model, progress=progress)
+    except ValueError as error:
+        raise ValueError(_flag_names(str(error), {"axes": "--axes", "amplitudes": "--amplitudes"})) from None
+    finally:
+        progress.finish()
+    print(f"wrote {args.out / 'results.json'} in {time.perf_counter() - start:.0f} s; frames over "
+          f"{results['protocol']['threshold_px']:g} px, naive -> transform -> transform+fill "
+          "(cut against naive):")
+    for axis, by_amplitude in results["axes"].items():
+        for amplitude, cell in by_amplitude.items():
+            parts = []
+            for joint in PAPER_JOINTS:
+                counts = " -> ".join(str(cell[c][joint]["frames_over_threshold"]) for c in CONDITIONS)
+                cut = over_threshold_reduction(results, axis, amplitude, joint, "transform+fill")
+                parts.append(f"{joint} {counts}" + (f" ({cut:.0%})" if cut is not None else ""))
+            print(f"  {axis} {amplitude}°: " + "; ".join(parts))
+    print("frames/s: " + ", ".join(f"{c} {results['conditions'][c]['fps']}" for c in CONDITIONS))
     return 0
 
 
