@@ -227,6 +227,24 @@ def test_eval_paper_writes_results_with_the_documented_keys(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results.json"]
 
 
+def test_eval_paper_survives_joints_behind_the_camera(tmp_path):
+    # yawed 90 degrees the camera looks away from the subject: joints behind it are out of
+    # view (not an error), and every condition still reports
+    result = run_cli("eval", "paper", "--out", str(tmp_path), "--quick", "--axes", "yaw", "--amplitudes", "90")
+    assert result.returncode == 0, result.stderr
+    cell = json.loads((tmp_path / "results.json").read_text())["axes"]["yaw"]["90"]
+    assert all(cell[c]["head"]["frames"] < 151 for c in mm.CONDITIONS)
+
+
+def test_pixels_match_the_intrinsics_and_mark_points_behind():
+    from mutualmocap.paper_experiment import _pixels
+
+    points = np.array([[0.3, -0.2, 2.0], [0.0, 0.0, -1.0], [1.0, 1.0, 0.0]])
+    pixels = _pixels(K, points)
+    assert np.allclose(pixels[0], K.project(points[:1])[0])
+    assert np.isnan(pixels[1:]).all()
+
+
 def test_eval_paper_bad_arguments(tmp_path):
     result = run_cli("eval", "paper", "--out", str(tmp_path), "--amplitudes", "120")
     assert result.returncode == 2 and "--amplitudes: expected degrees in (0, 90]" in result.stderr

@@ -92,7 +92,7 @@ def run_paper_experiment(out, *, body_assets=None, mocap=None, axes=None, amplit
                         truth = next(iter(frame.joints_in_world.values()))[index]
                         camera_from_world = invert_rigid(frame.world_from_camera_true)
                         true_in_camera = transform_points(camera_from_world, truth)
-                        true_px = K.project(true_in_camera)
+                        true_px = _pixels(K, true_in_camera)
                         # only joints the camera sees count (the paper's markers were in view)
                         in_view = ((true_in_camera[:, 2] > 0) & (true_px[:, 0] >= 0) & (true_px[:, 0] < K.width)
                                    & (true_px[:, 1] >= 0) & (true_px[:, 1] < K.height))
@@ -107,8 +107,10 @@ def run_paper_experiment(out, *, body_assets=None, mocap=None, axes=None, amplit
                         true_torso = next(iter(frame.joints_in_world.values()))[torso]
                         person = min(result.people, key=lambda p: np.linalg.norm(p.joints_in_world[torso] - true_torso))
                         tracked = person.joints_in_world[index]
-                        tracked_px = K.project(transform_points(camera_from_world, tracked))
-                        px.append(np.linalg.norm(tracked_px - true_px, axis=1) + out_of_view)
+                        tracked_px = _pixels(K, transform_points(camera_from_world, tracked))
+                        error_px = np.linalg.norm(tracked_px - true_px, axis=1)
+                        error_px[~np.isfinite(error_px)] = np.inf  # tracked behind the camera: a miss
+                        px.append(error_px + out_of_view)
                         mm.append(np.linalg.norm(tracked - truth, axis=1) * 1e3 + out_of_view)
                     px, mm = np.array(px), np.array(mm)
                     counted = ~np.isnan(px)  # in view; inf: subject not found
@@ -127,6 +129,17 @@ def run_paper_experiment(out, *, body_assets=None, mocap=None, axes=None, amplit
                                             "fps": round(1e3 / mean["total"], 1) if mean else None}
     _write_json(out / "results.json", results)
     return results
+
+
+def _pixels(K, points_in_camera: np.ndarray) -> np.ndarray:
+    """Pixel positions (N, 2) of camera-frame points; NaN for points not in front of it (at
+    large rotations joints leave the view, even behind the camera)."""
+    z = points_in_camera[:, 2]
+    ahead = z > 1e-6
+    safe = np.where(ahead, z, 1.0)
+    u = K.fx * points_in_camera[:, 0] / safe + K.cx
+    v = K.fy * points_in_camera[:, 1] / safe + K.cy
+    return np.where(ahead[:, None], np.stack([u, v], axis=1), np.nan)
 
 
 def _finite_mean(values: np.ndarray) -> float | None:
