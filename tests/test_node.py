@@ -224,7 +224,12 @@ def test_eval_paper_writes_results_with_the_documented_keys(tmp_path):
             assert 0 <= entry["frames_over_threshold"] <= entry["frames"] <= 151
         assert results["conditions"][condition]["fps"] > 0
     assert "roll 20°" in result.stdout and "frames/s" in result.stdout
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.json"]
+    figures = ["frames_over_threshold.png", "head_error_over_time.png", "timing.png"]
+    assert results["figures"] == figures
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(figures + ["results.json"])
+    for name in figures:
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
 
 
 def test_eval_paper_survives_joints_behind_the_camera(tmp_path):

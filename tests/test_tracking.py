@@ -250,6 +250,36 @@ def test_tracks_keep_their_ids_and_people_get_their_own():
     assert late[0].track_id not in ids[0]
 
 
+def test_a_wrongly_learned_bone_is_learned_anew():
+    # a track whose neck-head length was learned from bad frames (1 m) must not reject the
+    # true head (11 cm above the neck) for ever: after RELEARN_AFTER frames it is accepted
+    from types import SimpleNamespace
+
+    from mutualmocap.tracking.body_tracker import BONES, RELEARN_AFTER, OneEuroFilter, _Track
+
+    tracker = BodyTracker(toy_model(), smoothing=False)
+    joints = np.zeros((len(JOINTS), 3))
+    joints[:, 2] = 2.0
+    for j, name in enumerate(JOINTS):  # a plausible skeleton: every bone 10-40 cm
+        joints[j, 1] = {"head": -0.11, "neck": 0.0}.get(name, 0.05 * (j % 7))
+        joints[j, 0] = 0.04 * j
+    track = _Track(1, np.array([0.0, 0.0, 2.0]), 0, joints.copy(), OneEuroFilter(1.5, 0.8))
+    lengths = np.linalg.norm(joints[[JOINTS.index(b) for _, b in BONES]]
+                             - joints[[JOINTS.index(a) for a, _ in BONES]], axis=1)
+    track.bone_sum[:] = 10 * lengths
+    track.bone_count[:] = 10
+    head_bone = BONES.index(("neck", "head"))
+    track.bone_sum[head_bone] = 10 * 1.0  # learned wrong
+    segment = SimpleNamespace(centroid=(0.0, 0.0, 2.0))
+    supported = []
+    for frame in range(RELEARN_AFTER + 3):
+        person = tracker._skeleton(track, segment, joints.copy(), np.ones(len(JOINTS)), frame + 1)
+        supported.append(bool(person.supported[JOINTS.index("head")]))
+    assert supported[:RELEARN_AFTER - 1] == [False] * (RELEARN_AFTER - 1)
+    assert all(supported[RELEARN_AFTER:])
+    assert abs(track.bone_sum[head_bone] / track.bone_count[head_bone] - lengths[head_bone]) < 1e-9
+
+
 def test_track_checks_its_arguments():
     tracker = BodyTracker(toy_model())
     depth = scene_depth([(-0.2, 0.2, 2.5, 1.75)])

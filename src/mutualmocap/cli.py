@@ -159,8 +159,8 @@ def _parser() -> argparse.ArgumentParser:
         "by Table 1's sequence about each axis, the node under the three conditions; per body part "
         "(head, hands, feet) the frames whose Eq. 7 error exceeds 17 px (at 320 wide), the mean "
         "errors in pixels and millimetres, and each condition's frames/s, written to "
-        "--out/results.json (docs/paper-experiment.md). Not built yet: figures, the HTML report, "
-        "t-tests, the extensions beyond the paper.")
+        "--out/results.json with three figures beside it (docs/paper-experiment.md). Not built yet: "
+        "the HTML report, t-tests, the extensions beyond the paper.")
     evaluate.add_argument("experiment", choices=("paper",), help="the experiment")
     evaluate.add_argument("--out", type=Path, required=True, help="output folder")
     evaluate.add_argument("--body-assets", type=Path, help="MakeHuman assets folder (default: a capsule body)")

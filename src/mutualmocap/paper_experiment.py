@@ -14,8 +14,9 @@ of the paper (head, hands, feet) and frame:
 
 ``results.json`` (keys in docs/paper-experiment.md): per axis, amplitude, condition and joint
 ``frames_over_threshold``, ``frames``, ``frames_missed``, ``mean_error_px``, ``mean_error_mm``;
-per condition ``fps`` and the mean milliseconds per stage. Not built yet: the figures, the HTML
-report, the t-tests, and the extensions beyond the paper.
+per condition ``fps`` and the mean milliseconds per stage; ``figures``, the PNG files beside it
+(:mod:`mutualmocap.paper_figures`). Not built yet: the HTML report, the t-tests, and the
+extensions beyond the paper.
 """
 
 from __future__ import annotations
@@ -68,6 +69,7 @@ def run_paper_experiment(out, *, body_assets=None, mocap=None, axes=None, amplit
                                   "body": "makehuman" if body_assets is not None else "capsule", "seed": seed},
                      "axes": {}, "conditions": {}}
     timings = {c: {s: [] for s in STAGES + ("total",)} for c in CONDITIONS}
+    series: dict = {}  # the head's error per frame, for the figures
     total = len(axes) * len(amplitudes) * len(CONDITIONS)
     done = 0
     with tempfile.TemporaryDirectory(prefix="mutualmocap-paper-") as scratch:
@@ -84,8 +86,9 @@ def run_paper_experiment(out, *, body_assets=None, mocap=None, axes=None, amplit
                 for condition in CONDITIONS:
                     tracker.reset()
                     node = Node(K, condition=condition, tracker=tracker)
-                    px, mm, missed = [], [], 0
+                    px, mm, missed, times = [], [], 0, []
                     for frame in recording.frames():
+                        times.append(frame.timestamp_ns * 1e-9)
                         result = node.process(frame.depth_m, frame.world_from_camera, frame.timestamp_ns)
                         for stage, ms in result.timings_ms.items():
                             timings[condition][stage].append(ms)
@@ -113,6 +116,8 @@ def run_paper_experiment(out, *, body_assets=None, mocap=None, axes=None, amplit
                         px.append(error_px + out_of_view)
                         mm.append(np.linalg.norm(tracked - truth, axis=1) * 1e3 + out_of_view)
                     px, mm = np.array(px), np.array(mm)
+                    series.setdefault(axis, {}).setdefault(f"{amplitude:g}", {})[condition] = (
+                        np.array(times), px[:, PAPER_JOINTS.index("head")])
                     counted = ~np.isnan(px)  # in view; inf: subject not found
                     per_condition[condition] = {
                         name: {"frames": int(counted[:, j].sum()), "frames_missed": missed,
@@ -127,6 +132,9 @@ def run_paper_experiment(out, *, body_assets=None, mocap=None, axes=None, amplit
         mean = {stage: round(float(np.mean(v)), 4) for stage, v in stages.items() if v}
         results["conditions"][condition] = {"ms_per_stage": mean,
                                             "fps": round(1e3 / mean["total"], 1) if mean else None}
+    from .paper_figures import write_figures
+
+    results["figures"] = [p.name for p in write_figures(results, series, out)]
     _write_json(out / "results.json", results)
     return results
 

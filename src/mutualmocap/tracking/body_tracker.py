@@ -63,6 +63,11 @@ for _joint, _parts in JOINT_VOTES.items():
 del _joint, _parts, _part
 
 _BONE_INDEX = np.array([(JOINT_INDEX[a], JOINT_INDEX[b]) for a, b in BONES])
+# No bone of the 15-joint skeleton is longer (the thigh and the shin of a 2 m person are about
+# 0.5 m); a longer one is a misplaced joint and is not learned.
+MAX_BONE_M = 0.7
+# Frames in a row a bone may be broken before its learned length is dropped (0.33 s at 30 Hz).
+RELEARN_AFTER = 10
 _PARENT = {JOINT_INDEX[b]: JOINT_INDEX[a] for a, b in BONES}
 _ROOT_FIRST = ("torso",) + tuple(b for _, b in BONES)  # parents before children
 
@@ -103,6 +108,7 @@ class _Track:
     filter: OneEuroFilter
     bone_sum: np.ndarray = field(default_factory=lambda: np.zeros(len(BONES)))
     bone_count: np.ndarray = field(default_factory=lambda: np.zeros(len(BONES)))
+    bone_rejected: np.ndarray = field(default_factory=lambda: np.zeros(len(BONES), int))  # frames in a row
 
 
 class BodyTracker(Tracker):
@@ -216,8 +222,16 @@ class BodyTracker(Tracker):
         known = track.bone_count >= 5
         mean = np.where(known, track.bone_sum / np.maximum(track.bone_count, 1), np.nan)
         broken = both & known & (np.abs(lengths - mean) > self.bone_tolerance * mean)
+        # A length learned from bad frames (a track begun on half a body, say) would reject the
+        # right joint for ever: a bone broken RELEARN_AFTER frames in a row is learned anew.
+        track.bone_rejected = np.where(broken, track.bone_rejected + 1, 0)
+        relearn = track.bone_rejected >= RELEARN_AFTER
+        track.bone_sum[relearn] = 0.0
+        track.bone_count[relearn] = 0
+        track.bone_rejected[relearn] = 0
+        broken &= ~relearn
         supported[_BONE_INDEX[broken, 1]] = False
-        keep = both & ~broken
+        keep = both & ~broken & (lengths <= MAX_BONE_M)
         track.bone_sum[keep] += lengths[keep]
         track.bone_count[keep] += 1
         confidence = np.where(supported, confidence, 0.0)
