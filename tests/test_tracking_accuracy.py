@@ -77,7 +77,7 @@ def test_tracking_a_held_out_clip():
     errors = np.concatenate(errors)
     assert ids == {1}  # one track all along
     assert errors.mean() < 0.14, f"mean error of visible joints {errors.mean() * 1e3:.0f} mm"
-    assert np.median(errors) < 0.09  # the shipped model: 94 mm mean, 57 mm median
+    assert np.median(errors) < 0.09  # the shipped model: 89 mm mean, 54 mm median
 
 
 def test_tracking_two_people_side_by_side():
