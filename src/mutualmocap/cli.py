@@ -296,11 +296,10 @@ def _synth(args) -> int:
 
 def _run(args) -> int:
     import json
-    import os
-    import uuid
 
     import numpy as np
 
+    from .io.atomic import atomic_file
     from .io.recording import open_recording
     from .node import STAGES, Node
     from .skeleton import JOINTS
@@ -317,10 +316,8 @@ def _run(args) -> int:
     timings = {stage: [] for stage in STAGES + ("total",)}
     people_seen, errors = [], []
     progress = _Progress(f"run {args.condition}")
-    folder = args.out.parent if str(args.out.parent) else Path(".")
-    temporary = folder / f".{args.out.name}.{uuid.uuid4().hex}.partial"
     try:
-        with open(temporary, "w") as out:
+        with atomic_file(args.out, "w") as out:
             for frame in recording.frames():
                 result = node.process(frame.depth_m, frame.world_from_camera, frame.timestamp_ns)
                 for stage, ms in result.timings_ms.items():
@@ -339,10 +336,6 @@ def _run(args) -> int:
                                 "supported": p.supported.tolist()} for p in result.people],
                     "timings_ms": {k: round(v, 4) for k, v in result.timings_ms.items()}}) + "\n")
                 progress(frame.index + 1, len(recording))
-        os.replace(temporary, args.out)
-    except BaseException:
-        temporary.unlink(missing_ok=True)
-        raise
     finally:
         progress.finish()
     frames = len(people_seen)

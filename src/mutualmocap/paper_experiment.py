@@ -22,14 +22,13 @@ extensions beyond the paper.
 from __future__ import annotations
 
 import json
-import os
 import tempfile
-import uuid
 from pathlib import Path
 
 import numpy as np
 
 from .geometry import invert_rigid, transform_points
+from .io.atomic import atomic_file
 from .node import CONDITIONS, STAGES, Node
 from .skeleton import JOINTS
 
@@ -65,6 +64,7 @@ def run_paper_experiment(out, *, body_assets=None, mocap=None, axes=None, amplit
     out.mkdir(parents=True, exist_ok=True)
     tracker = BodyTracker(tracker_model)
     index = [JOINTS.index(name) for name in PAPER_JOINTS]
+    torso = JOINTS.index("torso")
     results: dict = {"protocol": {"scenario": "paper-table1", "joints": list(PAPER_JOINTS), "quick": quick,
                                   "body": "makehuman" if body_assets is not None else "capsule", "seed": seed},
                      "axes": {}, "conditions": {}}
@@ -92,7 +92,8 @@ def run_paper_experiment(out, *, body_assets=None, mocap=None, axes=None, amplit
                         result = node.process(frame.depth_m, frame.world_from_camera, frame.timestamp_ns)
                         for stage, ms in result.timings_ms.items():
                             timings[condition][stage].append(ms)
-                        truth = next(iter(frame.joints_in_world.values()))[index]
+                        subject = next(iter(frame.joints_in_world.values()))  # the scenario's one person
+                        truth = subject[index]
                         camera_from_world = invert_rigid(frame.world_from_camera_true)
                         true_in_camera = transform_points(camera_from_world, truth)
                         true_px = _pixels(K, true_in_camera)
@@ -106,9 +107,8 @@ def run_paper_experiment(out, *, body_assets=None, mocap=None, axes=None, amplit
                             mm.append(np.full(len(index), np.nan))
                             continue
                         # the subject: the person whose torso is nearest the true one
-                        torso = JOINTS.index("torso")
-                        true_torso = next(iter(frame.joints_in_world.values()))[torso]
-                        person = min(result.people, key=lambda p: np.linalg.norm(p.joints_in_world[torso] - true_torso))
+                        person = min(result.people,
+                                     key=lambda p: np.linalg.norm(p.joints_in_world[torso] - subject[torso]))
                         tracked = person.joints_in_world[index]
                         tracked_px = _pixels(K, transform_points(camera_from_world, tracked))
                         error_px = np.linalg.norm(tracked_px - true_px, axis=1)
@@ -156,13 +156,8 @@ def _finite_mean(values: np.ndarray) -> float | None:
 
 
 def _write_json(path: Path, obj) -> None:
-    temporary = path.with_name(f".{path.name}.{uuid.uuid4().hex}.partial")
-    try:
-        temporary.write_text(json.dumps(obj, indent=2) + "\n")
-        os.replace(temporary, path)
-    except BaseException:
-        temporary.unlink(missing_ok=True)
-        raise
+    with atomic_file(path, "w") as f:
+        f.write(json.dumps(obj, indent=2) + "\n")
 
 
 def over_threshold_reduction(results: dict, axis: str, amplitude: str, joint: str, condition: str) -> float | None:

@@ -12,12 +12,11 @@ Frames where the subject was not found are drawn at the top of the error plot.
 
 from __future__ import annotations
 
-import os
-import uuid
 from pathlib import Path
 
 import numpy as np
 
+from .io.atomic import atomic_file
 from .node import CONDITIONS, STAGES
 
 __all__ = ["write_figures"]
@@ -121,11 +120,5 @@ def write_figures(results: dict, series: dict, out: Path) -> list[Path]:
 
 
 def _save(figure, path: Path) -> None:
-    """The figure as PNG at ``path``, through a temporary file (never half-written)."""
-    temporary = path.with_name(f".{path.name}.{uuid.uuid4().hex}.partial")
-    try:
-        figure.savefig(temporary, dpi=110, format="png")
-        os.replace(temporary, path)
-    except BaseException:
-        temporary.unlink(missing_ok=True)
-        raise
+    with atomic_file(path) as f:
+        figure.savefig(f, dpi=110, format="png")

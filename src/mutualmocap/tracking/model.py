@@ -13,9 +13,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import struct
-import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -84,20 +82,10 @@ class TrackerModel:
         return MAGIC + struct.pack("<I", len(meta)) + meta + self.forest.serialize()
 
     def save(self, path) -> None:
-        path = Path(path)
-        data = self.to_bytes()
-        directory = path.parent if str(path.parent) else Path(".")
-        # A fresh name in the same folder, created with the user's umask (mkstemp's 0600 would
-        # make a model that only its writer can read).
-        temporary = directory / f".{path.name}.{os.getpid()}.{uuid.uuid4().hex}.tmp"
-        try:
-            fd = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-            with os.fdopen(fd, "wb") as f:
-                f.write(data)
-            os.replace(temporary, path)
-        except BaseException:
-            temporary.unlink(missing_ok=True)
-            raise
+        from ..io.atomic import atomic_file
+
+        with atomic_file(path) as f:
+            f.write(self.to_bytes())
 
     @classmethod
     def from_bytes(cls, data: bytes, source: str = "<bytes>") -> "TrackerModel":

@@ -180,9 +180,10 @@ def train_model(*, mocap_dirs: Sequence[Path], body_assets: Path | None, images:
     del train
     log(f"trained in {trained - rendered:.0f} s: {forest.node_count} nodes")
     if checkpoint is not None:
-        temporary = Path(str(checkpoint) + ".tmp")
-        temporary.write_bytes(forest.serialize())
-        temporary.replace(checkpoint)
+        from ..io.atomic import atomic_file
+
+        with atomic_file(checkpoint) as f:
+            f.write(forest.serialize())
         log(f"forest saved to {checkpoint}")
     bandwidth, push_back, vertical = learn_proposal_for(
         forest, mocap_dirs=mocap_dirs, body_assets=body_assets, seed=seed, cameras=cameras, sensor=sensor,
