@@ -97,6 +97,23 @@ def test_bad_arguments_name_themselves():
         build_scenario("group", seed=-1)
     with pytest.raises(ValueError, match="amplitude_deg"):
         build_scenario("paper-table1", amplitude_deg=float("nan"))
+    with pytest.raises(ValueError, match=r"translation_m: expected a distance in \[0, 1\] metres, got -0.1"):
+        build_scenario("paper-table1", translation_m=-0.1)
+
+
+def test_the_tripod_slides_by_table1_when_asked():
+    # beyond the paper: translation_m sideways and half of it up at the profile's peaks (2-3 s
+    # at +A, 5-6 s at -A), back home at the end; the rotation is the same as without
+    still = build_scenario("paper-table1", seconds=10.0, frame_rate_hz=10.0, amplitude_deg=30.0)
+    moved = build_scenario("paper-table1", seconds=10.0, frame_rate_hz=10.0, amplitude_deg=30.0,
+                           translation_m=0.3)
+    home = still.nodes[0].world_from_camera_true[0, :3, 3]
+    assert np.allclose(home, [0.0, 1.0, 0.0])
+    positions = moved.nodes[0].world_from_camera_true[:, :3, 3]
+    assert np.allclose(positions[25], home + [0.3, 0.15, 0.0]) and np.allclose(positions[55], home - [0.3, 0.15, 0.0])
+    assert np.allclose(positions[-1], home)
+    assert np.allclose(moved.nodes[0].world_from_camera_true[:, :3, :3], still.nodes[0].world_from_camera_true[:, :3, :3])
+    assert moved.parameters["translation_m"] == 0.3
 
 
 def run_cli(*args):
@@ -198,6 +215,12 @@ def test_mocap_clips_and_head_traces(tmp_path):
         assert not np.allclose(node.world_from_camera_true[:, :3, :3],
                                node.world_from_camera_true[:1, :3, :3])
     assert scenario.parameters["mocap"].endswith("cmu")
+    # a head trace shakes the still tripod too (the eval paper's head-trace case)
+    tripod = build_scenario("paper-table1", seconds=2.0, frame_rate_hz=10.0, amplitude_deg=0.0,
+                            head_traces=DATA / "headtraces" / "multiviewpoint360")
+    rotations = tripod.nodes[0].world_from_camera_true[:, :3, :3]
+    assert not np.allclose(rotations, rotations[:1])
+    assert np.allclose(tripod.nodes[0].world_from_camera_true[:, :3, 3], [0.0, 1.0, 0.0])
     with pytest.raises(FileNotFoundError, match="mocap: expected a folder"):
         build_scenario("group", mocap=tmp_path / "nowhere")
     with pytest.raises(FileNotFoundError, match=r"mocap: expected BVH clips"):

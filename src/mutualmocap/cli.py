@@ -156,22 +156,33 @@ def _parser() -> argparse.ArgumentParser:
     evaluate = commands.add_parser(
         "eval", help="run an experiment: `eval paper` is the paper's §5 on the synthetic world",
         description="paper: the paper's experiment (§5). A standing subject, a tripod camera turned "
-        "by Table 1's sequence about each axis, the node under the three conditions; per body part "
-        "(head, hands, feet) the frames whose Eq. 7 error exceeds 17 px (at 320 wide), the mean "
-        "errors in pixels and millimetres, and each condition's frames/s, written to "
-        "--out/results.json with three figures beside it (docs/paper-experiment.md). Not built yet: "
-        "the HTML report, t-tests, the extensions beyond the paper.")
+        "by Table 1's sequence about each axis, the node under the paper's three conditions (and the "
+        "rotation-augmented model as a fourth, with --augmented-model); per body part (head, hands, "
+        "feet) the frames whose Eq. 7 error exceeds 17 px (at 320 wide), the mean errors in pixels and "
+        "millimetres, AP at 10 cm, paired t-tests, each condition's frames/s and the issue's targets; "
+        "with a still, level camera as the reference and, beyond the paper, a real head trace, camera "
+        "translation and two users face to face. Writes --out/results.json, PNG figures and a "
+        "self-contained report.html (docs/paper-experiment.md).")
     evaluate.add_argument("experiment", choices=("paper",), help="the experiment")
     evaluate.add_argument("--out", type=Path, required=True, help="output folder")
-    evaluate.add_argument("--body-assets", type=Path, help="MakeHuman assets folder (default: a capsule body)")
-    evaluate.add_argument("--mocap", type=Path, help="folder of CMU BVH clips for the subject's motion")
+    evaluate.add_argument("--body-assets", type=Path, help="MakeHuman assets folder (default: capsule bodies)")
+    evaluate.add_argument("--mocap", type=Path, help="folder of CMU BVH clips for the subjects' motion")
+    evaluate.add_argument("--head-traces", type=Path, help="folder of head traces (*_quaternion.txt): adds the "
+                          "head-trace case and shakes the face-to-face headsets")
     evaluate.add_argument("--axes", nargs="+", choices=("pitch", "yaw", "roll"),
                           help="rotation axes (default: pitch yaw roll; --quick: roll pitch)")
     evaluate.add_argument("--amplitudes", nargs="+", type=float,
                           help="Table 1 amplitudes in degrees (default: 10 30 60 90; --quick: 10 30)")
-    evaluate.add_argument("--quick", action="store_true", help="roll and pitch at 10 and 30 degrees, 15 frames/s")
-    evaluate.add_argument("--seed", type=int, default=0, help="random seed (default: %(default)s)")
+    evaluate.add_argument("--subjects", type=int, help="subjects (bodies and motions) per case (default: 3; --quick: 1)")
+    evaluate.add_argument("--extensions", nargs="*", choices=("head-trace", "translation", "face-to-face"),
+                          help="cases beyond the paper (default: all that the data allows; --quick: none; "
+                          "give the flag alone for none)")
+    evaluate.add_argument("--quick", action="store_true", help="roll and pitch at 10 and 30 degrees, one subject, "
+                          "15 frames/s")
+    evaluate.add_argument("--seed", type=int, default=0, help="first subject's seed (default: %(default)s)")
     evaluate.add_argument("--model", type=Path, help="tracker model file (default: the shipped one)")
+    evaluate.add_argument("--augmented-model", type=Path, help="the rotation-augmented model, tracked on raw frames "
+                          "as a fourth condition (models/body_tracker_augmented.mmtrack in the repository)")
     evaluate.set_defaults(run=_eval)
 
     sensors = commands.add_parser("sensors", help="list the built-in sensor profiles")
@@ -354,37 +365,53 @@ def _run(args) -> int:
 
 
 def _eval(args) -> int:
-    from .node import CONDITIONS
-    from .paper_experiment import PAPER_JOINTS, over_threshold_reduction, run_paper_experiment
+    from .paper_experiment import EXTENSIONS, PAPER_JOINTS, run_paper_experiment
 
-    for name in ("body_assets", "mocap"):
+    for name in ("body_assets", "mocap", "head_traces"):
         folder = getattr(args, name)
         if folder is not None and not folder.is_dir():
             raise FileNotFoundError(f"--{name.replace('_', '-')}: expected a folder, {folder} is not a folder")
+    for name in ("model", "augmented_model"):
+        path = getattr(args, name)
+        if path is not None and not path.is_file():
+            raise FileNotFoundError(f"--{name.replace('_', '-')}: expected a model file, {path} is not a file")
     if args.seed < 0:
         raise ValueError(f"--seed: expected a non-negative integer, got {args.seed}")
     progress = _Progress("eval paper", unit="runs")
     start = time.perf_counter()
     try:
-        results = run_paper_experiment(args.out, body_assets=args.body_assets, mocap=args.mocap, axes=args.axes,
-                                       amplitudes=args.amplitudes, quick=args.quick, seed=args.seed,
-                                       tracker_model=args.model, progress=progress)
+        results = run_paper_experiment(args.out, body_assets=args.body_assets, mocap=args.mocap,
+                                       head_traces=args.head_traces, axes=args.axes, amplitudes=args.amplitudes,
+                                       subjects=args.subjects, extensions=args.extensions, quick=args.quick,
+                                       seed=args.seed, tracker_model=args.model,
+                                       augmented_model=args.augmented_model, progress=progress)
     except ValueError as error:
-        raise ValueError(_flag_names(str(error), {"axes": "--axes", "amplitudes": "--amplitudes"})) from None
+        raise ValueError(_flag_names(str(error), {"axes": "--axes", "amplitudes": "--amplitudes",
+                                                  "subjects": "--subjects", "extensions": "--extensions",
+                                                  "head_traces": "--head-traces"})) from None
     finally:
         progress.finish()
-    print(f"wrote {args.out / 'results.json'} in {time.perf_counter() - start:.0f} s; frames over "
-          f"{results['protocol']['threshold_px']:g} px, naive -> transform -> transform+fill "
-          "(cut against naive):")
-    for axis, by_amplitude in results["axes"].items():
-        for amplitude, cell in by_amplitude.items():
-            parts = []
-            for joint in PAPER_JOINTS:
-                counts = " -> ".join(str(cell[c][joint]["frames_over_threshold"]) for c in CONDITIONS)
-                cut = over_threshold_reduction(results, axis, amplitude, joint, "transform+fill")
-                parts.append(f"{joint} {counts}" + (f" ({cut:.0%})" if cut is not None else ""))
-            print(f"  {axis} {amplitude}°: " + "; ".join(parts))
-    print("frames/s: " + ", ".join(f"{c} {results['conditions'][c]['fps']}" for c in CONDITIONS))
+    conditions = results["protocol"]["conditions"]
+    print(f"wrote {args.out / 'results.json'} and {args.out / results['report']} in "
+          f"{time.perf_counter() - start:.0f} s; frames over {results['protocol']['threshold_px']:g} px, "
+          + " -> ".join(conditions) + ":")
+    cells = [("level", results["level"])]
+    cells += [(f"{axis} {a}°", cell) for axis, by in results["axes"].items() for a, cell in by.items()]
+    cells += [(name, results["extensions"][name]) for name in EXTENSIONS if name in results["extensions"]]
+    for name, cell in cells:
+        parts = [f"{joint} " + " -> ".join(str(cell[c][joint]["frames_over_threshold"]) for c in conditions)
+                 for joint in PAPER_JOINTS]
+        print(f"  {name}: " + "; ".join(parts))
+    print("frames/s: " + ", ".join(f"{c} {results['conditions'][c]['fps']}" for c in conditions))
+    targets = results["targets"]
+    cuts = [e for by in targets["over_threshold_cut"].values() for j in by.values() for e in j.values()]
+    ratios = [e for by in targets["error_ratio"].values() for e in by.values()]
+    print(f"targets: frames over cut >= 90%: {sum(e['met'] for e in cuts)}/{len(cuts)} "
+          f"(of what the rotation added: {sum(e['met_on_excess'] for e in cuts)}/{len(cuts)}); "
+          f"3-D error within 15% of level: {sum(e['met'] for e in ratios)}/{len(ratios)}; "
+          f"transform+fill at {targets['fps_ratio']['value']:.0%} of naive's frames/s "
+          f"({'met' if targets['fps_ratio']['met'] else 'not met'}); node {targets['node_fps']['value']} frames/s "
+          f"({'met' if targets['node_fps']['met'] else 'not met'})")
     return 0
 
 

@@ -1,7 +1,7 @@
 """Scenarios of the synthetic world: who stands where, how they move, which cameras watch.
 
 - ``paper-table1``: the paper's main experiment (§5). A standing subject 2.5 m from a depth camera
-  on a tripod at 1.2 m that turns about its own centre around the pitch, yaw or roll axis by the
+  on a tripod at 1.0 m that turns about its own centre around the pitch, yaw or roll axis by the
   sequence of Table 1 — hold 1 s, +A in 1 s, hold 1 s, −2A in 2 s, hold 1 s, +A in 1 s, hold 3 s
   (A = 10° in the paper; 10 s in all).
 - ``face-to-face``: two headset users at a table, 1.5–2.5 m apart (drawn from the seed), both
@@ -104,7 +104,7 @@ def build_scenario(name: str, *, seconds: float = 10.0, seed: int = 0, sensor: s
                    frame_rate_hz: float | None = None, body_assets: str | Path | None = None,
                    mocap: str | Path | None = None, head_traces: str | Path | None = None,
                    head_trace_strength: float = 0.3, axis: str = "roll",
-                   amplitude_deg: float = 10.0) -> Scenario:
+                   amplitude_deg: float = 10.0, translation_m: float = 0.0) -> Scenario:
     """The scenario ``name`` (see :data:`SCENARIOS`) over ``seconds``, at the sensor's frame rate
     unless ``frame_rate_hz`` is given.
 
@@ -114,8 +114,12 @@ def build_scenario(name: str, *, seconds: float = 10.0, seed: int = 0, sensor: s
         the built-in conversation motion.
     head_traces: a folder of head-orientation traces (``*_quaternion.txt``, as in
         ../shared/data/headtraces/multiviewpoint360/); each headset's orientation is disturbed
-        by one of them (``apply_head_trace``, mode "perturb", ``head_trace_strength``).
+        by one of them (``apply_head_trace``, mode "perturb", ``head_trace_strength``); in
+        paper-table1 the tripod's head is.
     axis, amplitude_deg: paper-table1 only.
+    translation_m: paper-table1 only (beyond the paper): the tripod's head also slides by
+        Table 1's profile, ``translation_m`` sideways (+X) and half of it up (+Y) at the profile's
+        peaks, as a hand-held or worn camera moves.
     """
     if name not in SCENARIOS:
         raise ValueError(f"scenario: expected one of {', '.join(SCENARIOS)}, got {name!r}")
@@ -135,6 +139,9 @@ def build_scenario(name: str, *, seconds: float = 10.0, seed: int = 0, sensor: s
     amplitude_deg = float(amplitude_deg)
     if not (math.isfinite(amplitude_deg) and 0 <= amplitude_deg <= 90):
         raise ValueError(f"amplitude_deg: expected a rotation amplitude in [0, 90] degrees, got {amplitude_deg}")
+    translation_m = float(translation_m)
+    if not (math.isfinite(translation_m) and 0 <= translation_m <= 1):
+        raise ValueError(f"translation_m: expected a distance in [0, 1] metres, got {translation_m}")
     rng = np.random.default_rng(seed)
     count = int(math.floor(seconds * rate + 1e-9)) + 1
     times_s = np.arange(count) / rate
@@ -159,12 +166,22 @@ def build_scenario(name: str, *, seconds: float = 10.0, seed: int = 0, sensor: s
         motion = motion_for(motion, math.pi, (0.0, 0.0, distance))
         performers = [Performer(1, make_body(motion, height), motion)]
         angles = table1_angles_rad(times_s, amplitude_deg)
-        position = np.array([0.0, 1.2, 0.0])
-        poses = np.stack([camera_pose(position, **{f"{axis}_rad": float(a)}) for a in angles])
+        # at about the subject's middle, so that the level view (45° high at 2.5 m: ±1.04 m)
+        # holds the head and the feet
+        position = np.array([0.0, 1.0, 0.0])
+        profile_shape = table1_angles_rad(times_s, 1.0) / math.radians(1.0)  # in [-1, 1]
+        shifts = profile_shape[:, None] * (translation_m * np.array([1.0, 0.5, 0.0]))
+        poses = np.stack([camera_pose(position + shift, **{f"{axis}_rad": float(a)})
+                          for a, shift in zip(angles, shifts)])
+        if traces:
+            trace, start = _trace_window(traces, pick, timestamps, seconds)
+            poses = apply_head_trace(poses, trace, timestamps, mode="perturb", strength=head_trace_strength,
+                                     start_ns=start)
         nodes = [Node("tripod", sensor, profile.intrinsics, poses, poses.copy())]
         room = room_scene(distance, seed=seed)
         room = Scene().add(*room.boxes)  # the analytic person is replaced by the body
-        parameters = {"axis": axis, "amplitude_deg": amplitude_deg, "distance_m": distance}
+        parameters = {"axis": axis, "amplitude_deg": amplitude_deg, "translation_m": translation_m,
+                      "distance_m": distance}
     else:
         users = 2 if name == "face-to-face" else int(rng.integers(3, 5))
         distance = float(rng.uniform(1.5, 2.5))
@@ -187,13 +204,7 @@ def build_scenario(name: str, *, seconds: float = 10.0, seed: int = 0, sensor: s
             performers.append(Performer(person, make_body(motion, height), motion))
             world_from_hmd = world_from_hmd_from_motion(motion)
             if traces:
-                long_enough = [t for t in traces if t.duration_ns >= int(timestamps[-1])]
-                if not long_enough:
-                    longest = max(t.duration_ns for t in traces) / 1e9
-                    raise ValueError(f"seconds: the head traces last at most {longest:.0f} s, expected seconds "
-                                     f"<= {longest:.0f} with head traces, got {seconds}")
-                trace = long_enough[int(pick.integers(len(long_enough)))]
-                start = int(pick.integers(0, max(1, trace.duration_ns - int(timestamps[-1]))))
+                trace, start = _trace_window(traces, pick, timestamps, seconds)
                 world_from_hmd = apply_head_trace(world_from_hmd, trace, timestamps, mode="perturb",
                                                   strength=head_trace_strength, start_ns=start)
             true = world_from_hmd @ mount
@@ -327,6 +338,18 @@ def _load_traces(head_traces) -> list:
     if not paths:
         raise FileNotFoundError(f"head_traces: expected *_quaternion.txt traces in {folder}, found none")
     return [load_head_trace(path) for path in paths]
+
+
+def _trace_window(traces: list, pick: np.random.Generator, timestamps: np.ndarray, seconds: float):
+    """One of ``traces`` long enough for the scenario, and where in it to start (ns), drawn from
+    ``pick``."""
+    long_enough = [t for t in traces if t.duration_ns >= int(timestamps[-1])]
+    if not long_enough:
+        longest = max(t.duration_ns for t in traces) / 1e9
+        raise ValueError(f"seconds: the head traces last at most {longest:.0f} s, expected seconds "
+                         f"<= {longest:.0f} with head traces, got {seconds}")
+    trace = long_enough[int(pick.integers(len(long_enough)))]
+    return trace, int(pick.integers(0, max(1, trace.duration_ns - int(timestamps[-1]))))
 
 
 def _in_place(clip: Motion, count: int, facing_rad: float, position) -> Motion:
