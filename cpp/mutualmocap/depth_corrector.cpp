@@ -156,6 +156,19 @@ void draw_triangle(Vertex p0, Vertex p1, Vertex p2, int width, std::int64_t x_be
     }
 }
 
+// The identity frame's copy (DepthCorrector::copy_identity): out = in where in >= kNearM, else
+// 0; returns whether any input was NaN, inf or negative.
+MUTUALMOCAP_CLONES int copy_near_cut(const float* __restrict in, float* __restrict out,
+                                     std::int64_t n) {
+    int any_bad = 0;
+    for (std::int64_t p = 0; p < n; ++p) {
+        const float d = in[p];
+        any_bad |= static_cast<int>(!(d >= 0.0f)) | static_cast<int>(!(d <= kFloatMax));
+        out[p] = d >= DepthCorrector::kNearM ? d : 0.0f;
+    }
+    return any_bad;
+}
+
 // The per-pixel part of step 1 for one row (docs/correction.md). Restrict pointers and
 // branch-free code (bitwise & and |, selects) so that it vectorises.
 
@@ -808,6 +821,10 @@ void DepthCorrector::correct(const DepthImage& depth, const ColourImage& colour,
     if (depth_out == nullptr) throw std::invalid_argument("out: expected an output buffer");
     validate_rigid(camera_from_base, "camera_from_base");
     used_rotation_path_ = false;
+    if (is_identity(camera_from_base)) {
+        copy_identity(depth, colour, depth_out, colour_out);
+        return;
+    }
 
     // Step 1's map, with H = K_out (R - I) K_in^-1 + K_out K_in^-1 so that an identity pose
     // gives H = I exactly (docs/correction.md).
@@ -916,9 +933,57 @@ void DepthCorrector::correct(const DepthImage& depth, const ColourImage& colour,
     });
 }
 
+// Whether the frame is the identity: the same intrinsics and image size, and camera_from_base
+// exactly the identity (a level camera under the `level` Base). Both fill modes then give the
+// input back (docs/correction.md, step 1: H = I, e = 0, so every point lands on its own pixel
+// with its own depth, and every triangle's pixels are its vertices), which copy_identity writes
+// directly: the general rules' result, without drawing 2(W-1)(H-1) triangles.
+bool DepthCorrector::is_identity(const Matrix4& camera_from_base) const {
+    bool identity = camera_.fx == base_.fx && camera_.fy == base_.fy && camera_.cx == base_.cx &&
+                    camera_.cy == base_.cy && camera_.width == base_.width &&
+                    camera_.height == base_.height;
+    for (int r = 0; r < 3; ++r) {
+        for (int c = 0; c < 4; ++c) identity &= camera_from_base[4 * r + c] == (r == c ? 1.0 : 0.0);
+    }
+    return identity;
+}
+
+void DepthCorrector::copy_identity(const DepthImage& depth, const ColourImage& colour,
+                                   float* depth_out, std::uint8_t* colour_out) const {
+    const std::int64_t pixels = static_cast<std::int64_t>(camera_.width) * camera_.height;
+    // as transform_row: the input in float32 metres, kept when at least kNearM away; branch-free
+    // so that it vectorises, the bad value looked for only once one is known to be there
+    int any_bad = 0;
+    if (depth.metres != nullptr) {
+        any_bad = copy_near_cut(depth.metres, depth_out, pixels);
+    } else {
+        const float units_to_m = static_cast<float>(depth.units_to_m);
+        for (std::int64_t p = 0; p < pixels; ++p) {
+            const float d = static_cast<float>(depth.units[p]) * units_to_m;
+            depth_out[p] = d >= kNearM ? d : 0.0f;
+        }
+    }
+    if (any_bad) {
+        for (std::int64_t p = 0; p < pixels; ++p) {
+            const float d = depth.metres[p];
+            if (!(d >= 0.0f) || !(d <= kFloatMax)) {
+                std::ostringstream msg;
+                msg << "depth: expected finite, non-negative metres (0 = no measurement), got " << d
+                    << " at row " << p / camera_.width << ", column " << p % camera_.width;
+                throw std::invalid_argument(msg.str());
+            }
+        }
+    }
+    if (colour.data != nullptr && colour_out != nullptr) {
+        for (std::int64_t p = 0; p < pixels; ++p) {
+            const std::uint8_t keep = depth_out[p] > 0.0f ? 0xff : 0;
+            for (int c = 0; c < 3; ++c) colour_out[3 * p + c] = colour.data[3 * p + c] & keep;
+        }
+    }
+}
+
 // Whether this frame takes the rotation path (docs/correction.md, "Pure rotations"), and its
-// inverse map. An identity rotation onto the same intrinsics stays on the general path, which
-// returns the input exactly.
+// inverse map.
 bool DepthCorrector::rotation_map(const Matrix4& base_from_camera, const Frame& frame,
                                   RotationMap& map) const {
     if (fill_ != FillMode::kMesh || !rotation_path_enabled_) return false;
@@ -926,6 +991,8 @@ bool DepthCorrector::rotation_map(const Matrix4& base_from_camera, const Frame& 
     if (base_from_camera[3] != 0.0 || base_from_camera[7] != 0.0 || base_from_camera[11] != 0.0) {
         return false;
     }
+    // The identity rotation onto the same camera matrix but another image size stays on the
+    // general rules too, which keep every vertex's depth exactly.
     bool identity = camera_.fx == base_.fx && camera_.fy == base_.fy && camera_.cx == base_.cx &&
                     camera_.cy == base_.cy;
     for (int r = 0; r < 3; ++r) {

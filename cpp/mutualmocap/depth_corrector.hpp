@@ -83,6 +83,9 @@ public:
 private:
     struct Frame;
     struct RotationMap;
+    bool is_identity(const Matrix4& camera_from_base) const;
+    void copy_identity(const DepthImage& depth, const ColourImage& colour, float* depth_out,
+                       std::uint8_t* colour_out) const;
     bool rotation_map(const Matrix4& base_from_camera, const Frame& frame,
                       RotationMap& map) const;
     void quad_flag_rows(const Frame& frame, int row_begin, int row_end);

@@ -207,3 +207,33 @@ TEST(RotationPath, TakenForALevelBaseAndNotOtherwise) {
     EXPECT_TRUE(with_colour.used_rotation_path());
     EXPECT_TRUE(mmtest::bit_equal(out, o.rotation));
 }
+
+// The identity frame is copied (DepthCorrector::copy_identity); a rotation a hair off it takes
+// the rotation path and must draw the same image, up to float32 rounding of the depths.
+TEST(RotationPath, AHairOffTheIdentityAgreesWithTheIdentityCopy) {
+    std::mt19937 rng(11);
+    const int w = 160, h = 120;
+    const Intrinsics k = mmtest::intrinsics(144.0, 144.0, 79.5, 59.5, w, h);
+    for (int scene = 0; scene < 5; ++scene) {
+        const std::vector<float> depth = scene_depth(rng, w, h, 0.1);
+        std::vector<float> copied(depth.size()), rotated(depth.size());
+        DepthCorrector c(k, k, FillMode::kMesh, 0.1, 1);
+        c.correct(mmtest::metres_image(depth, w, h), ColourImage{}, mutualmocap::identity4(),
+                  copied.data(), nullptr);
+        EXPECT_FALSE(c.used_rotation_path());
+        ASSERT_TRUE(mmtest::bit_equal(copied, depth));  // every depth here is beyond kNearM
+        c.correct(mmtest::metres_image(depth, w, h), ColourImage{}, mmtest::rot_z(1e-9),
+                  rotated.data(), nullptr);
+        EXPECT_TRUE(c.used_rotation_path());
+        int differ = 0;
+        for (std::size_t p = 0; p < depth.size(); ++p) {
+            if ((copied[p] > 0.0f) != (rotated[p] > 0.0f)) {
+                ++differ;
+            } else if (copied[p] > 0.0f) {
+                ASSERT_NEAR(rotated[p], copied[p], 1e-5 * copied[p]) << "scene " << scene << " pixel " << p;
+            }
+        }
+        // only the last row or column can fall outside the grid by the hair
+        EXPECT_LE(differ, w + h) << "scene " << scene;
+    }
+}

@@ -168,7 +168,7 @@ def _parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--body-assets", type=Path, help="MakeHuman assets folder (default: capsule bodies)")
     evaluate.add_argument("--mocap", type=Path, help="folder of CMU BVH clips for the subjects' motion")
     evaluate.add_argument("--head-traces", type=Path, help="folder of head traces (*_quaternion.txt): adds the "
-                          "head-trace case and shakes the face-to-face headsets")
+                          "head-trace case (the still tripod shaken by a real head trace)")
     evaluate.add_argument("--axes", nargs="+", choices=("pitch", "yaw", "roll"),
                           help="rotation axes (default: pitch yaw roll; --quick: roll pitch)")
     evaluate.add_argument("--amplitudes", nargs="+", type=float,

@@ -5,8 +5,8 @@ Cases: the ``paper-table1`` scenario (a standing subject 2.5 m from a tripod cam
 Table 1's sequence; docs/synthetic-world.md) about each axis at each amplitude; the same with a
 still, level camera (``level``, the reference); and, beyond the paper (``extensions``), the still
 tripod shaken by a real head trace (``head-trace``), roll at 30° with the camera sliding as well
-(``translation``), and two headset users face to face (``face-to-face``, each headset watching
-the other). Each case is rendered for several subjects (bodies, heights and motions drawn from
+(``translation``), and two headset users face to face in the built-in conversation
+(``face-to-face``, each headset watching the other). Each case is rendered for several subjects (bodies, heights and motions drawn from
 ``seed``, ``seed + 1``, …) into recordings, and the node (docs/node.md) tracks every frame under
 each condition: the paper's three, and ``augmented`` (naive, tracked by the model trained with
 full roll and pitch augmentation) when that model is given.
@@ -15,14 +15,15 @@ Per body part of the paper (head, hands, feet) and frame:
 
 - ``error_px``, the paper's Eq. 7: the distance in the original depth image between the true
   joint (the marker) and the tracked joint, both in the world and projected with the camera's
-  true pose; only frames where the true joint is in the camera's view count, and one where the
-  subject is not found counts as over the threshold;
+  true pose; only frames where the true joint is in the camera's view and not hidden by
+  something else count, and one where the subject is not found counts as over the threshold;
 - the threshold: 17 px at 320 pixels wide (the paper's), scaled with the image width;
 - ``error_mm``: the 3-D distance between the tracked and the true joint in the world;
 - the joint's average precision at 10 cm over the frames (Shotton et al.'s measure, the
   tracker's confidence ranking the frames).
 
-The t-tests between conditions are paired over the frames where both tracked the joint.
+The t-tests between conditions are paired over the frames where both tracked the joint. The
+frame rates are measured on the paper's cases (level and axes), as its Fig. 7.
 """
 
 from __future__ import annotations
@@ -127,7 +128,9 @@ def run_paper_experiment(out, *, body_assets=None, mocap=None, head_traces=None,
         "head-trace": ("paper-table1", {"axis": "roll", "amplitude_deg": 0.0, "head_traces": head_traces}),
         "translation": ("paper-table1", {"axis": "roll", "amplitude_deg": TRANSLATION_ROLL_DEG,
                                          "translation_m": TRANSLATION_M}),
-        "face-to-face": ("face-to-face", {"head_traces": head_traces}),
+        # the built-in conversation: the CMU clips are not conversations, and with them (or the
+        # 360° video head traces) the headsets look away from each other most of the time
+        "face-to-face": ("face-to-face", {"mocap": None}),
     }
     cases += [("extensions", name) + extension_cases[name] for name in extensions]
     results: dict = {
@@ -141,8 +144,8 @@ def run_paper_experiment(out, *, body_assets=None, mocap=None, head_traces=None,
     timings = {c: {s: [] for s in STAGES + ("total",)} for c in conditions}
     series: dict = {}    # the head's error per frame of the first subject, for the figures
     examples: list = []  # frames shown in the report
-    # one progress step per recording and condition; face-to-face has two recordings
-    total = (len(cases) + ("face-to-face" in extensions)) * subjects * len(conditions)
+    # one progress step per recording; face-to-face has two
+    total = (len(cases) + ("face-to-face" in extensions)) * subjects
     done = 0
     with tempfile.TemporaryDirectory(prefix="mutualmocap-paper-") as scratch:
         for number, (section, key, scenario_name, arguments) in enumerate(cases):
@@ -159,14 +162,14 @@ def run_paper_experiment(out, *, body_assets=None, mocap=None, head_traces=None,
                     frames = _frames(recording)
                     shown = _example_indices(frames) if (section == "axes" and subject == seed
                                                          and key[1] == "30") else ()
-                    example = {c: {} for c in conditions}
+                    # timed on the paper's cases only, as its Fig. 7 on the standing subject
+                    runs, example = _track(frames, K, trackers, timings if section != "extensions" else None,
+                                           shown)
                     for condition in conditions:
-                        run = _track(frames, recording, condition, trackers[condition], timings[condition],
-                                     shown, example[condition])
-                        tracked[condition].append(run)
-                        done += 1
-                        if progress is not None:
-                            progress(done, total)
+                        tracked[condition].append(runs[condition])
+                    done += 1
+                    if progress is not None:
+                        progress(done, total)
                     for index in shown:
                         examples.append(_example(key, frames[index], {c: example[c][index] for c in conditions}))
             cell = {c: _statistics(tracked[c], threshold) for c in conditions}
@@ -201,8 +204,8 @@ def _render(scenario_name, arguments, subject, body_assets, mocap, quick, plan, 
     from .io.recording import open_recording
     from .synth.scenarios import build_scenario, write_scenario
 
-    scenario = build_scenario(scenario_name, seed=subject, body_assets=body_assets, mocap=mocap,
-                              frame_rate_hz=plan["frame_rate_hz"], **arguments)
+    arguments = {"body_assets": body_assets, "mocap": mocap, "frame_rate_hz": plan["frame_rate_hz"], **arguments}
+    scenario = build_scenario(scenario_name, seed=subject, **arguments)
     return [open_recording(path) for path in write_scenario(scenario, folder)]
 
 
@@ -213,6 +216,7 @@ class _Frame:
     world_from_camera: np.ndarray       # believed
     world_from_camera_true: np.ndarray
     subject_joints: np.ndarray          # (15, 3) world
+    subject_visible: np.ndarray | None  # (15,) bool: in view and not hidden by others, if recorded
 
 
 def _frames(recording) -> list[_Frame]:
@@ -222,8 +226,10 @@ def _frames(recording) -> list[_Frame]:
     frames = []
     for frame in recording.frames():
         subject = next(pid for pid in sorted(frame.joints_in_world) if pid != wearer)
+        visible = frame.joints_visible.get(subject)
         frames.append(_Frame(frame.timestamp_ns, frame.depth_m, frame.world_from_camera,
-                             frame.world_from_camera_true, frame.joints_in_world[subject]))
+                             frame.world_from_camera_true, frame.joints_in_world[subject],
+                             None if visible is None else np.asarray(visible, bool)))
     return frames
 
 
@@ -232,49 +238,63 @@ def _example_indices(frames: list[_Frame]) -> tuple[int, ...]:
     return tuple(int(np.argmin(np.abs(times - t))) for t in EXAMPLE_TIMES_S if times[-1] >= t)
 
 
-def _track(frames, recording, condition, tracker, timings, shown, example) -> _Tracked:
-    K = recording.intrinsics
+def _track(frames: list[_Frame], K, trackers: dict, timings: dict | None, shown) -> tuple[dict, dict]:
+    """Every frame under every condition, the conditions in turn on each frame, so that the
+    machine's load varies alike for all of them; returns {condition: _Tracked} and
+    {condition: {frame index: the example's images and joints}} for the frames ``shown``.
+    timings: {condition: {stage: [ms]}} to add to, or None."""
     index = [JOINTS.index(name) for name in PAPER_JOINTS]
     torso = JOINTS.index("torso")
-    tracker.reset()
-    node = Node(K, condition="naive" if condition == AUGMENTED else condition, tracker=tracker)
-    px, mm, confidence, times = [], [], [], []
-    missed = 0
+    nodes = {}
+    for condition, tracker in trackers.items():
+        tracker.reset()
+        nodes[condition] = Node(K, condition="naive" if condition == AUGMENTED else condition, tracker=tracker)
+    rows = {c: ([], [], []) for c in trackers}  # px, mm, confidence per frame
+    missed = dict.fromkeys(trackers, 0)
+    examples: dict = {c: {} for c in trackers}
     for k, frame in enumerate(frames):
-        times.append(frame.timestamp_ns * 1e-9)
-        result = node.process(frame.depth_m, frame.world_from_camera, frame.timestamp_ns)
-        for stage, ms in result.timings_ms.items():
-            timings[stage].append(ms)
         truth = frame.subject_joints[index]
         camera_from_world = invert_rigid(frame.world_from_camera_true)
         true_in_camera = transform_points(camera_from_world, truth)
         true_px = _pixels(K, true_in_camera)
-        # only joints the camera sees count (the paper's markers were in view)
+        # only joints the camera sees count (the paper's markers were in view): in the image,
+        # and not hidden by the table or someone else (the subject's own body may cover them)
         in_view = ((true_in_camera[:, 2] > 0) & (true_px[:, 0] >= 0) & (true_px[:, 0] < K.width)
                    & (true_px[:, 1] >= 0) & (true_px[:, 1] < K.height))
+        if frame.subject_visible is not None:
+            in_view &= frame.subject_visible[index]
         out_of_view = np.where(in_view, 0.0, np.nan)
-        person = None
-        if result.people:
-            # the subject: the person whose torso is nearest the true one
-            person = min(result.people,
-                         key=lambda p: np.linalg.norm(p.joints_in_world[torso] - frame.subject_joints[torso]))
-        if k in shown:
-            example[k] = {"depth_m": result.depth_m, "world_from_image": result.world_from_base,
-                          "tracked": None if person is None else person.joints_in_world}
-        if person is None:
-            missed += 1
-            px.append(np.full(len(index), np.inf) + out_of_view)
-            mm.append(np.full(len(index), np.nan))
-            confidence.append(np.zeros(len(index)))
-            continue
-        tracked = person.joints_in_world[index]
-        tracked_px = _pixels(K, transform_points(camera_from_world, tracked))
-        error_px = np.linalg.norm(tracked_px - true_px, axis=1)
-        error_px[~np.isfinite(error_px)] = np.inf  # tracked behind the camera: a miss
-        px.append(error_px + out_of_view)
-        mm.append(np.linalg.norm(tracked - truth, axis=1) * 1e3 + out_of_view)
-        confidence.append(np.asarray(person.confidence, np.float64)[index])
-    return _Tracked(np.array(px), np.array(mm), np.array(confidence), missed, np.array(times))
+        for condition, node in nodes.items():
+            result = node.process(frame.depth_m, frame.world_from_camera, frame.timestamp_ns)
+            if timings is not None:
+                for stage, ms in result.timings_ms.items():
+                    timings[condition][stage].append(ms)
+            px, mm, confidence = rows[condition]
+            person = None
+            if result.people:
+                # the subject: the person whose torso is nearest the true one
+                person = min(result.people, key=lambda p: np.linalg.norm(p.joints_in_world[torso]
+                                                                         - frame.subject_joints[torso]))
+            if k in shown:
+                examples[condition][k] = {"depth_m": result.depth_m, "world_from_image": result.world_from_base,
+                                          "tracked": None if person is None else person.joints_in_world}
+            if person is None:
+                missed[condition] += 1
+                px.append(np.full(len(index), np.inf) + out_of_view)
+                mm.append(np.full(len(index), np.nan))
+                confidence.append(np.zeros(len(index)))
+                continue
+            tracked = person.joints_in_world[index]
+            tracked_px = _pixels(K, transform_points(camera_from_world, tracked))
+            error_px = np.linalg.norm(tracked_px - true_px, axis=1)
+            error_px[~np.isfinite(error_px)] = np.inf  # tracked behind the camera: a miss
+            px.append(error_px + out_of_view)
+            mm.append(np.linalg.norm(tracked - truth, axis=1) * 1e3 + out_of_view)
+            confidence.append(np.asarray(person.confidence, np.float64)[index])
+    times = np.array([f.timestamp_ns for f in frames]) * 1e-9
+    runs = {c: _Tracked(np.array(px), np.array(mm), np.array(confidence), missed[c], times)
+            for c, (px, mm, confidence) in rows.items()}
+    return runs, examples
 
 
 def _example(key, frame: _Frame, per_condition: dict) -> dict:
