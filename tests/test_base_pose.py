@@ -144,6 +144,20 @@ def test_target_directly_above_uses_camera_heading():
     assert math.hypot(to_target[0], to_target[2]) == pytest.approx(2.0)
 
 
+def test_target_at_a_chosen_height():
+    # face to face: the Base at the partner's chest height, still level, still aimed at them
+    C = mm.camera_pose((0.0, 1.8, 0.0), pitch_rad=-0.3)
+    B = mm.base_pose("target", C, target_in_world=[0.0, 1.5, 1.5], distance_range_m=(2.0, 3.0), height_m=1.25)
+    assert_level_rigid(B)
+    np.testing.assert_allclose(B[:3, 3], [0.0, 1.25, -0.5], atol=1e-12)
+    np.testing.assert_allclose(B[:3, 2], [0.0, 0.0, 1.0], atol=1e-12)
+    for bad in (np.nan, np.inf):
+        with pytest.raises(ValueError, match="height_m: expected a finite height"):
+            mm.base_pose("target", C, target_in_world=[0, 0, 5], height_m=bad)
+    with pytest.raises(TypeError, match="height_m: expected a number"):
+        mm.base_pose("target", C, target_in_world=[0, 0, 5], height_m="high")
+
+
 def test_unknown_policy():
     with pytest.raises(ValueError, match="policy"):
         mm.base_pose("nope", np.eye(4))

@@ -71,6 +71,24 @@ def test_joints_reach_the_world_through_the_base(condition):
     assert result.timings_ms["total"] >= result.timings_ms["track"]
 
 
+def test_the_target_base_follows_the_partner_each_frame():
+    # a target Base aims at the partner given with the frame, at the height given with it, and
+    # the joints still reach the world: the wall point ahead of the camera stays where it is
+    depth, world_from_camera = wall_frame(roll_deg=0.0)
+    node = mm.Node(K, condition="transform", base="target", tracker=CentreTracker(),
+                   target_in_world=[9.0, 0.0, 9.0])
+    partner = mm.transform_points(world_from_camera, np.array([[0.0, 0.0, 2.5]]))[0]
+    result = node.process(depth, world_from_camera, 1, target_in_world=partner, base_height_m=1.2)
+    base = result.world_from_base
+    assert base[1, 3] == pytest.approx(1.2)
+    to_partner = partner - base[:3, 3]
+    assert np.allclose(base[:3, 2], to_partner * [1, 0, 1] / np.linalg.norm(to_partner * [1, 0, 1]))
+    # without the per-frame values the constructor's target and the camera's height hold
+    other = node.process(depth, world_from_camera, 2).world_from_base
+    assert other[1, 3] == pytest.approx(world_from_camera[1, 3])
+    assert not np.allclose(other[:3, 2], base[:3, 2])
+
+
 def test_transform_levels_the_image():
     # rolled 30 degrees, the raw frame of a floor-and-wall scene is tilted; the corrected one
     # is what a level camera sees: rows of equal depth on the floor are level again

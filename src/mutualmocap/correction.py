@@ -143,11 +143,13 @@ class DepthCorrector:
 
 
 def base_pose(policy: str, world_from_camera, *, world_from_base=None, target_in_world=None,
-              distance_range_m: tuple[float, float] = (2.0, 3.0)) -> np.ndarray:
+              distance_range_m: tuple[float, float] = (2.0, 3.0), height_m: float | None = None) -> np.ndarray:
     """The Base pose ``world_from_base`` for a camera pose, by policy (paper §3.2.1, Eq. 3–4).
 
     The Base is level: its y axis points along gravity (world −Y), so only its heading θ' and
-    position (tx', ty, tz') are free, ty being the camera's height.
+    position (tx', ty, tz') are free, ty being the camera's height (for ``target``, ``height_m``
+    instead when given: a headset at eye height 2 m from a partner sees only their head and
+    shoulders in a level view, a Base at their chest height sees their upper body).
 
     - ``"world"``: the fixed ``world_from_base`` given (as the paper's experiment); it is
       checked to be rigid and level.
@@ -194,7 +196,12 @@ def base_pose(policy: str, world_from_camera, *, world_from_base=None, target_in
                 to_target = np.array([0.0, 0.0, 1.0])
         direction = to_target / np.linalg.norm(to_target)
         kept = min(max(distance, near), far)
-        position = np.array([target[0], camera_in_world[1], target[2]]) - kept * direction
+        height = camera_in_world[1]
+        if height_m is not None:
+            height = _number(height_m, "height_m")
+            if not math.isfinite(height):
+                raise ValueError(f"height_m: expected a finite height in metres, got {height_m!r}")
+        position = np.array([target[0], height, target[2]]) - kept * direction
         return _level_base(direction, position)
     raise ValueError(f"policy: expected one of {BASE_POLICIES}, got {policy!r}")
 

@@ -65,7 +65,7 @@ class Node:
 
     intrinsics: the depth camera's. condition: one of :data:`CONDITIONS`. base: the Base policy
     (``level``, the default, needs nothing more; ``world`` needs ``world_from_base``, the fixed
-    Base; ``target`` needs ``target_in_world``). tracker: a
+    Base; ``target`` needs ``target_in_world``, here or per frame in ``process``). tracker: a
     :class:`~mutualmocap.tracking.Tracker` (default: the shipped ``BodyTracker``).
     fill_threshold_m: the paper's th for ``transform+fill``. threads: the corrector's threads.
     """
@@ -100,16 +100,25 @@ class Node:
         """A new stream: the tracker forgets its tracks."""
         self.tracker.reset()
 
-    def process(self, depth_m, world_from_camera, timestamp_ns: int) -> NodeFrame:
+    def process(self, depth_m, world_from_camera, timestamp_ns: int, *, target_in_world=None,
+                base_height_m=None) -> NodeFrame:
         """One frame: ``depth_m`` (H, W) float32 metres seen from ``world_from_camera`` (the
-        pose the headset believes) at ``timestamp_ns``; frames of one stream in time order."""
+        pose the headset believes) at ``timestamp_ns``; frames of one stream in time order.
+        target_in_world, base_height_m: for the ``target`` Base, where the tracked partner is
+        now (their own headset says so) and the Base's height (``base_pose``'s ``height_m``;
+        None: the camera's)."""
         clock = time.perf_counter
         start = clock()
         world_from_camera = validate_rigid(world_from_camera, "world_from_camera")
         if self.condition == "naive":
             world_from_base = world_from_camera
         else:
-            world_from_base = base_pose(self.base, world_from_camera, **self._base_arguments)
+            arguments = self._base_arguments
+            if target_in_world is not None:
+                arguments = {**arguments, "target_in_world": target_in_world}
+            if base_height_m is not None:
+                arguments = {**arguments, "height_m": base_height_m}
+            world_from_base = base_pose(self.base, world_from_camera, **arguments)
         based = clock()
         if self._corrector is None:
             image = depth_m

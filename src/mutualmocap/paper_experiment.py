@@ -61,9 +61,13 @@ FULL = {"axes": ("pitch", "yaw", "roll"), "amplitudes": (10.0, 30.0, 60.0, 90.0)
 TARGETS = {"axes": ("roll", "pitch"), "amplitudes": ("10", "30"), "cut": 0.90, "error_ratio": 1.15,
            "fps_ratio": 0.90, "node_fps": 200.0}
 TRANSLATION_M = 0.3
+# The target Base's heights (face to face): the camera heights the tracker was trained on
+# (tracking.labelled_images.CameraRange).
+TARGET_BASE_HEIGHTS_M = (0.9, 1.8)
 TRANSLATION_ROLL_DEG = 30.0
-# The frame shown in the report for each axis at 30°: in Table 1's first hold at +A (2-3 s).
-EXAMPLE_TIMES_S = (2.5,)
+# The frame shown in the report for each axis at 30°: in Table 1's second hold, at −A (5-6 s),
+# where a pitched camera looks up at the subject's upper body (at +A it sees only the legs).
+EXAMPLE_TIMES_S = (5.5,)
 
 
 @dataclass
@@ -89,7 +93,7 @@ def run_paper_experiment(out, *, body_assets=None, mocap=None, head_traces=None,
     :data:`FULL`); quick also renders at 15 frames/s instead of the sensor's 60. ``head-trace``
     needs ``head_traces`` (it is left out of the default without). augmented_model: the
     rotation-augmented model file, for the fourth condition. progress(done, total): after each
-    recording and condition."""
+    recording."""
     from .tracking import BodyTracker
 
     plan = QUICK if quick else FULL
@@ -132,6 +136,11 @@ def run_paper_experiment(out, *, body_assets=None, mocap=None, head_traces=None,
         # 360° video head traces) the headsets look away from each other most of the time
         "face-to-face": ("face-to-face", {"mocap": None}),
     }
+    # the Base: at the camera (the paper's), but face to face the partner is 1.5-2.5 m away and
+    # a level camera at the headset sees only their head and shoulders, so the Base stands back
+    # 2-3 m from them, aimed at them (the paper's Eq. 3-4 with its suggested constraints), at
+    # their chest height
+    bases = {"face-to-face": "target"}
     cases += [("extensions", name) + extension_cases[name] for name in extensions]
     results: dict = {
         "protocol": {"scenario": "paper-table1", "joints": list(PAPER_JOINTS), "quick": quick,
@@ -139,7 +148,7 @@ def run_paper_experiment(out, *, body_assets=None, mocap=None, head_traces=None,
                      "motion": "cmu" if mocap is not None else "procedural", "seed": seed,
                      "subjects": list(range(seed, seed + subjects)), "conditions": list(conditions),
                      "ap_distance_m": AP_DISTANCE_M, "translation_m": TRANSLATION_M,
-                     "translation_roll_deg": TRANSLATION_ROLL_DEG},
+                     "translation_roll_deg": TRANSLATION_ROLL_DEG, "bases": {"default": "level", **bases}},
         "level": {}, "axes": {}, "extensions": {}, "t_tests": {}, "conditions": {}}
     timings = {c: {s: [] for s in STAGES + ("total",)} for c in conditions}
     series: dict = {}    # the head's error per frame of the first subject, for the figures
@@ -151,8 +160,9 @@ def run_paper_experiment(out, *, body_assets=None, mocap=None, head_traces=None,
         for number, (section, key, scenario_name, arguments) in enumerate(cases):
             tracked = {c: [] for c in conditions}
             for subject in range(seed, seed + subjects):
-                recordings = _render(scenario_name, arguments, subject, body_assets, mocap, quick, plan,
-                                     Path(scratch) / f"case{number}-{subject}")
+                rendered = {"body_assets": body_assets, "mocap": mocap, "frame_rate_hz": plan["frame_rate_hz"],
+                            **arguments}
+                recordings = _render(scenario_name, rendered, subject, Path(scratch) / f"case{number}-{subject}")
                 for recording in recordings:
                     threshold = THRESHOLD_PX_AT_320 * recording.intrinsics.width / 320.0
                     results["protocol"]["threshold_px"] = threshold
@@ -164,7 +174,7 @@ def run_paper_experiment(out, *, body_assets=None, mocap=None, head_traces=None,
                                                          and key[1] == "30") else ()
                     # timed on the paper's cases only, as its Fig. 7 on the standing subject
                     runs, example = _track(frames, K, trackers, timings if section != "extensions" else None,
-                                           shown)
+                                           shown, bases.get(key, "level"))
                     for condition in conditions:
                         tracked[condition].append(runs[condition])
                     done += 1
@@ -200,11 +210,11 @@ def run_paper_experiment(out, *, body_assets=None, mocap=None, head_traces=None,
     return results
 
 
-def _render(scenario_name, arguments, subject, body_assets, mocap, quick, plan, folder):
+def _render(scenario_name: str, arguments: dict, subject: int, folder: Path) -> list:
+    """The scenario for one subject (its seed), rendered into recordings in ``folder``."""
     from .io.recording import open_recording
     from .synth.scenarios import build_scenario, write_scenario
 
-    arguments = {"body_assets": body_assets, "mocap": mocap, "frame_rate_hz": plan["frame_rate_hz"], **arguments}
     scenario = build_scenario(scenario_name, seed=subject, **arguments)
     return [open_recording(path) for path in write_scenario(scenario, folder)]
 
@@ -238,17 +248,20 @@ def _example_indices(frames: list[_Frame]) -> tuple[int, ...]:
     return tuple(int(np.argmin(np.abs(times - t))) for t in EXAMPLE_TIMES_S if times[-1] >= t)
 
 
-def _track(frames: list[_Frame], K, trackers: dict, timings: dict | None, shown) -> tuple[dict, dict]:
+def _track(frames: list[_Frame], K, trackers: dict, timings: dict | None, shown, base: str = "level") \
+        -> tuple[dict, dict]:
     """Every frame under every condition, the conditions in turn on each frame, so that the
     machine's load varies alike for all of them; returns {condition: _Tracked} and
     {condition: {frame index: the example's images and joints}} for the frames ``shown``.
-    timings: {condition: {stage: [ms]}} to add to, or None."""
+    timings: {condition: {stage: [ms]}} to add to, or None. base: the Base policy; ``target``
+    aims at the subject's head each frame (in a session the subject's own headset gives it)."""
     index = [JOINTS.index(name) for name in PAPER_JOINTS]
     torso = JOINTS.index("torso")
     nodes = {}
     for condition, tracker in trackers.items():
         tracker.reset()
-        nodes[condition] = Node(K, condition="naive" if condition == AUGMENTED else condition, tracker=tracker)
+        nodes[condition] = Node(K, condition="naive" if condition == AUGMENTED else condition, tracker=tracker,
+                                base=base)
     rows = {c: ([], [], []) for c in trackers}  # px, mm, confidence per frame
     missed = dict.fromkeys(trackers, 0)
     examples: dict = {c: {} for c in trackers}
@@ -264,8 +277,14 @@ def _track(frames: list[_Frame], K, trackers: dict, timings: dict | None, shown)
         if frame.subject_visible is not None:
             in_view &= frame.subject_visible[index]
         out_of_view = np.where(in_view, 0.0, np.nan)
+        target = height = None
+        if base == "target":
+            # aimed at the subject, at their chest height within the tracker's trained camera heights
+            target = frame.subject_joints[JOINTS.index("head")]
+            height = float(np.clip(frame.subject_joints[JOINTS.index("torso")][1] + 0.2, *TARGET_BASE_HEIGHTS_M))
         for condition, node in nodes.items():
-            result = node.process(frame.depth_m, frame.world_from_camera, frame.timestamp_ns)
+            result = node.process(frame.depth_m, frame.world_from_camera, frame.timestamp_ns, target_in_world=target,
+                                  base_height_m=height)
             if timings is not None:
                 for stage, ms in result.timings_ms.items():
                     timings[condition][stage].append(ms)

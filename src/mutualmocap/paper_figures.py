@@ -9,7 +9,7 @@
   condition, with the camera's rotation and the threshold, for each amplitude of roll (else the
   first axis); frames where the subject was not found are drawn at the top;
 - ``timing.png`` (Fig. 7): milliseconds per stage and frames/s of each condition;
-- ``example_frames.png``: for each axis at 30°, the raw depth frame and each condition's tracked
+- ``example_frames.png``: for each axis at 30° (at −30°, Table 1's second hold), the raw depth frame and each condition's tracked
   image, with the true skeleton (white) and the tracked one (the condition's colour) drawn on it.
 """
 
@@ -159,7 +159,7 @@ def _examples(plt, results: dict, examples: list):
     conditions = results["protocol"]["conditions"]
     K = results["protocol"]["intrinsics"]
     columns = 1 + len(conditions)
-    figure, grid = plt.subplots(len(examples), columns, figsize=(2.6 * columns, 2.2 * len(examples)),
+    figure, grid = plt.subplots(len(examples), columns, figsize=(2.6 * columns, 2.3 * len(examples)),
                                 squeeze=False)
     for row, example in enumerate(examples):
         panels = [("raw depth", example["raw_depth_m"], example["world_from_camera"], None, None)]
@@ -182,8 +182,9 @@ def _examples(plt, results: dict, examples: list):
             panel.set_ylim(K["height"], 0)
             panel.set_xticks([])
             panel.set_yticks([])
-            label = f"{example['axis']} {example['amplitude']}° at {example['time_s']:g} s\n" if column == 0 else "\n"
-            panel.set_title(label + title, fontsize=7)
+            panel.set_title(title, fontsize=7)
+            if column == 0:
+                panel.set_ylabel(f"{example['axis']} {example['amplitude']}°, {example['time_s']:g} s", fontsize=8)
     return figure
 
 

@@ -3,7 +3,8 @@
 - ``paper-table1``: the paper's main experiment (§5). A standing subject 2.5 m from a depth camera
   on a tripod at 1.0 m that turns about its own centre around the pitch, yaw or roll axis by the
   sequence of Table 1 — hold 1 s, +A in 1 s, hold 1 s, −2A in 2 s, hold 1 s, +A in 1 s, hold 3 s
-  (A = 10° in the paper; 10 s in all).
+  (A = 10° in the paper; 10 s in all). The node believes the pose an HMD's inertial sensor gives
+  (``believed_poses`` without position noise), as the paper measured the angles.
 - ``face-to-face``: two headset users at a table, 1.5–2.5 m apart (drawn from the seed), both
   talking, each headset's camera watching the other, in a room with clutter along its walls.
 - ``group``: three or four users around the table, each camera watching the others.
@@ -177,7 +178,10 @@ def build_scenario(name: str, *, seconds: float = 10.0, seed: int = 0, sensor: s
             trace, start = _trace_window(traces, pick, timestamps, seconds)
             poses = apply_head_trace(poses, trace, timestamps, mode="perturb", strength=head_trace_strength,
                                      start_ns=start)
-        nodes = [Node("tripod", sensor, profile.intrinsics, poses, poses.copy())]
+        # the pose the node believes: the paper's inertial sensor (late, noisy, gravity-corrected
+        # in pitch and roll); no position sensing, as the paper's tripod (positions lag only)
+        believed = believed_poses(poses, timestamps, seed=seed * 7919 + 101, position_noise_m=0.0)
+        nodes = [Node("tripod", sensor, profile.intrinsics, poses, believed)]
         room = room_scene(distance, seed=seed)
         room = Scene().add(*room.boxes)  # the analytic person is replaced by the body
         parameters = {"axis": axis, "amplitude_deg": amplitude_deg, "translation_m": translation_m,
