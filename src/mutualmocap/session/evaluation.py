@@ -1,0 +1,103 @@
+"""Association and fusion measured on a synthetic scenario, end to end (issue 6's targets;
+docs/fusion.md): every headset's recording goes through the node (transform+fill, level Base),
+its skeletons (in the world, by the pose the headset believes) and the believed headset poses
+go to :class:`~.fusion.SessionFusion` frame by frame, and the result is scored against the
+truth.
+
+- Association: an observed skeleton is right when the user it was given to is the person whose
+  true torso is nearest its torso (or "" when that person wears no headset).
+- Errors: per person and frame, the mean distance in mm over the joints other than the head that
+  at least one of its observers' cameras saw (the table hides the legs), of the fused skeleton
+  and of each single observer's, for headset users two or more observers saw (the fused head is
+  the headset's, which no single observer has, so it is left out).
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..geometry import invert_rigid
+from ..skeleton import JOINTS
+from .fusion import Observation, SessionFusion, associate
+
+__all__ = ["evaluate_fusion"]
+
+TORSO = JOINTS.index("torso")
+BODY = np.array([j != "head" for j in JOINTS])
+
+
+def evaluate_fusion(scenario: str = "group", *, seed: int = 0, seconds: float = 3.0, frame_rate_hz: float = 15.0,
+                    body_assets=None) -> dict:
+    """Runs ``scenario`` (``face-to-face`` or ``group``) and returns {frames, observations,
+    association_correct, association_share, fused_mm, best_single_mm, mean_single_mm,
+    multi_view_frames, fused_better_share}."""
+    from ..io.recording import open_recording
+    from ..node import Node
+    from ..synth.headset import camera_mount
+    from ..synth.scenarios import build_scenario, write_scenario
+
+    built = build_scenario(scenario, seed=seed, seconds=seconds, frame_rate_hz=frame_rate_hz, body_assets=body_assets)
+    hmd_from_camera = camera_mount()
+    camera_from_hmd = invert_rigid(hmd_from_camera)
+    with tempfile.TemporaryDirectory(prefix="mutualmocap-fusion-") as scratch:
+        recordings = [open_recording(p) for p in write_scenario(built, Path(scratch))]
+        streams = []
+        for recording in recordings:
+            node = Node(recording.intrinsics, condition="transform+fill")
+            user = recording.node_id
+            frames = []
+            for frame in recording.frames():
+                result = node.process(frame.depth_m, frame.world_from_camera, frame.timestamp_ns)
+                frames.append((frame, result, frame.world_from_camera @ camera_from_hmd))
+            streams.append((user, recording.metadata["wearer"], frames))
+    fusion = SessionFusion()
+    wearer_of = {user: wearer for user, wearer, _ in streams}
+    user_of = {wearer: user for user, wearer in wearer_of.items()}
+    correct = total = 0
+    fused_errors, best_single, mean_single, better = [], [], [], []
+    for k in range(len(streams[0][2])):
+        truth = streams[0][2][k][0].joints_in_world  # {person id: (15, 3)}, the same for every camera
+        headsets = {user: frames[k][2] for user, _, frames in streams}
+        visible_of = {user: frames[k][0].joints_visible for user, _, frames in streams}
+        observations, true_person = [], []
+        for user, _, frames in streams:
+            frame, result, _ = frames[k]
+            for p in result.people:
+                observations.append(Observation(user, p.track_id, frame.timestamp_ns, p.joints_in_world,
+                                                p.confidence, p.supported))
+                true_person.append(min(truth, key=lambda pid: np.linalg.norm(truth[pid][TORSO] - p.joints_in_world[TORSO])))
+        people = fusion.update(int(streams[0][2][k][0].timestamp_ns), observations, headsets)
+        # association, as the fusion decided it (deterministic: the same call)
+        owners = associate(observations, headsets, fusion.gate_m)
+        for owner, pid in zip(owners, true_person):
+            total += 1
+            correct += owner == user_of.get(pid, "")
+        for person in people:
+            if not person.user:
+                continue
+            pid = wearer_of[person.user]
+            mine = [o for o, owner in zip(observations, owners) if owner == person.user]
+            if len(mine) < 2:
+                continue
+            visible = np.zeros(len(JOINTS), bool)
+            for o in mine:
+                visible |= np.asarray(visible_of[o.observer].get(pid, np.zeros(len(JOINTS), bool)), bool)
+            joints = visible & BODY
+            if not joints.any():
+                continue
+            fused = float(np.linalg.norm(person.joints - truth[pid], axis=1)[joints].mean() * 1e3)
+            singles = [float(np.linalg.norm(o.joints - truth[pid], axis=1)[joints].mean() * 1e3) for o in mine]
+            fused_errors.append(fused)
+            best_single.append(min(singles))
+            mean_single.append(float(np.mean(singles)))
+            better.append(fused < float(np.mean(singles)))
+    return {"scenario": scenario, "seed": seed, "frames": len(streams[0][2]), "observations": total,
+            "association_correct": correct, "association_share": round(correct / total, 4) if total else None,
+            "multi_view_frames": len(fused_errors),
+            "fused_mm": round(float(np.mean(fused_errors)), 1) if fused_errors else None,
+            "best_single_mm": round(float(np.mean(best_single)), 1) if best_single else None,
+            "mean_single_mm": round(float(np.mean(mean_single)), 1) if mean_single else None,
+            "fused_better_share": round(float(np.mean(better)), 3) if better else None}

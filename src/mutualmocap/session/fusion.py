@@ -1,0 +1,247 @@
+"""Whose body a skeleton is, and one skeleton per person from several observers (issue 6;
+docs/fusion.md). Pure functions and one stateful class, no transport: the hub calls them.
+
+- :func:`associate`: each observer's skeletons against the users' headsets, by the distance from
+  the skeleton's head to where the headset puts that user's head, gated and optimally assigned
+  (an observer never sees its own wearer); a skeleton no headset explains is someone without one.
+- :func:`fuse_joints`: per joint, the confidence-weighted mean of the observers that support
+  it, after dropping those farther than ``outlier_m`` from the weighted median.
+- :class:`SessionFusion`: keeps the session's people (ids that last), fuses each state, puts the
+  head of a headset user at their headset, and keeps someone nobody sees: the head and heading
+  from their headset, the rest of the body as last seen relative to them (or a standing body),
+  marked unseen.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..skeleton import JOINTS
+
+__all__ = ["HEAD_IN_HMD_M", "Observation", "associate", "fuse_joints", "SessionFusion", "FusedPerson"]
+
+HEAD = JOINTS.index("head")
+# The tracker's head joint in the HMD frame (x left, y up, z forward, origin between the eyes):
+# measured on the synthetic world's MakeHuman bodies (2-4 cm above the eyes, 8-9 cm behind).
+HEAD_IN_HMD_M = np.array([0.0, 0.035, -0.085])
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One skeleton one observer saw: joints (15, 3) world metres, confidence (15,), supported
+    (15,) bool, at ``t_ns`` on the hub's clock."""
+
+    observer: str
+    track_id: int
+    t_ns: int
+    joints: np.ndarray
+    confidence: np.ndarray
+    supported: np.ndarray
+
+
+@dataclass(frozen=True)
+class FusedPerson:
+    """One person of the session now: ``person`` id, ``user`` (their headset's node, "" for
+    none), joints (15, 3), confidence (15,), seen (15,) (False: from the headset, or held)."""
+
+    person: int
+    user: str
+    joints: np.ndarray
+    confidence: np.ndarray
+    seen: np.ndarray
+
+
+def head_from_headset(world_from_hmd: np.ndarray) -> np.ndarray:
+    """Where a headset puts its wearer's head joint (world, metres)."""
+    return world_from_hmd[:3, :3] @ HEAD_IN_HMD_M + world_from_hmd[:3, 3]
+
+
+def associate(observations: list[Observation], headsets: dict[str, np.ndarray], gate_m: float = 0.4) -> list[str]:
+    """For each observation the user (node id) whose headset explains it, or "" for none.
+
+    Per observer, the cost of giving its skeleton k to user u is the distance between the
+    skeleton's head and the head that u's headset gives; pairs beyond ``gate_m`` are not
+    allowed; the assignment minimises the total cost (each user at most once per observer, and
+    never the observer's own wearer)."""
+    from scipy.optimize import linear_sum_assignment
+
+    result = [""] * len(observations)
+    users = sorted(headsets)
+    heads = {u: head_from_headset(headsets[u]) for u in users}
+    by_observer: dict[str, list[int]] = {}
+    for k, o in enumerate(observations):
+        by_observer.setdefault(o.observer, []).append(k)
+    for observer, indices in by_observer.items():
+        candidates = [u for u in users if u != observer]
+        if not candidates:
+            continue
+        cost = np.full((len(indices), len(candidates)), 1e6)
+        for row, k in enumerate(indices):
+            head = observations[k].joints[HEAD]
+            for column, u in enumerate(candidates):
+                distance = float(np.linalg.norm(head - heads[u]))
+                if distance <= gate_m:
+                    cost[row, column] = distance
+        rows, columns = linear_sum_assignment(cost)
+        for row, column in zip(rows, columns):
+            if cost[row, column] < 1e6:
+                result[indices[row]] = candidates[column]
+    return result
+
+
+def fuse_joints(observations: list[Observation], outlier_m: float = 0.25) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(joints (15, 3), confidence (15,), seen (15,)) from the observations of one person.
+
+    Per joint, over the observations that support it with confidence > 0: the weighted median
+    position (coordinate-wise, by confidence); those farther than ``outlier_m`` from it are
+    dropped; the rest are averaged by confidence. The confidence is the largest kept one's.
+    Joints nobody supports come from the most confident observation that has them, unseen."""
+    joints = np.stack([o.joints for o in observations])            # (N, 15, 3)
+    confidence = np.stack([o.confidence for o in observations])    # (N, 15)
+    supported = np.stack([o.supported for o in observations]) & (confidence > 0)
+    out = np.empty((len(JOINTS), 3))
+    out_confidence = np.zeros(len(JOINTS))
+    seen = supported.any(axis=0)
+    for j in range(len(JOINTS)):
+        use = np.flatnonzero(supported[:, j])
+        if use.size == 0:
+            best = int(np.argmax(confidence[:, j]))
+            out[j] = joints[best, j]
+            continue
+        points, weights = joints[use, j], confidence[use, j]
+        centre = np.array([_weighted_median(points[:, c], weights) for c in range(3)])
+        keep = np.linalg.norm(points - centre, axis=1) <= outlier_m
+        if not keep.any():  # two that disagree: the more confident one
+            keep = weights == weights.max()
+        out[j] = np.average(points[keep], axis=0, weights=weights[keep])
+        out_confidence[j] = float(weights[keep].max())
+    return out, out_confidence, seen
+
+
+def _weighted_median(values: np.ndarray, weights: np.ndarray) -> float:
+    order = np.argsort(values)
+    cumulative = np.cumsum(weights[order])
+    return float(values[order][np.searchsorted(cumulative, 0.5 * cumulative[-1])])
+
+
+def _heading(world_from_hmd: np.ndarray) -> float:
+    forward = world_from_hmd[:3, 2]
+    return math.atan2(forward[0], forward[2])
+
+
+def _yaw(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _standing_body() -> np.ndarray:
+    """A standing person's joints relative to their head, facing +Z (the built-in skeleton's
+    first pose of the conversation motion, 1.75 m)."""
+    from ..synth.capsule_body import CapsuleBody
+    from ..synth.procedural import conversation_motion
+
+    motion = conversation_motion(1.0, frame_rate_hz=10.0, seed=0, behaviours=())
+    joints = CapsuleBody(motion.skeleton).tracker_joints(motion, 0)
+    return joints - joints[HEAD]
+
+
+class SessionFusion:
+    """The session's people across states.
+
+    gate_m: association gate; outlier_m: fusion's outlier distance. A headset user stays in the
+    state while their headset reports; someone without one, while someone sees them.
+    """
+
+    def __init__(self, gate_m: float = 0.4, outlier_m: float = 0.25):
+        self.gate_m = gate_m
+        self.outlier_m = outlier_m
+        self._user_person: dict[str, int] = {}
+        self._track_person: dict[tuple[str, int], int] = {}
+        # person -> their body last seen, relative to the head, in their facing frame (3, 15)
+        self._last: dict[int, np.ndarray] = {}
+        self._next = 1
+        self._template = None
+
+    def _id_for_user(self, user: str) -> int:
+        if user not in self._user_person:
+            self._user_person[user] = self._next
+            self._next += 1
+        return self._user_person[user]
+
+    def update(self, t_ns: int, observations: list[Observation], headsets: dict[str, np.ndarray]) -> list[FusedPerson]:
+        """The state at ``t_ns`` from the latest observation of each observer's tracks and the
+        latest headset poses (``{user: world_from_hmd}``), all on the hub's clock."""
+        owners = associate(observations, headsets, self.gate_m)
+        groups: dict[int, list[Observation]] = {}
+        users_of: dict[int, str] = {}
+        for o, user in zip(observations, owners):
+            if user:
+                person = self._id_for_user(user)
+                users_of[person] = user
+            else:
+                # someone without a headset: the same observer's track keeps its person; a
+                # track another observer's headset-less track is near joins that person
+                key = (o.observer, o.track_id)
+                person = self._track_person.get(key)
+                if person is None:
+                    person = self._nearest_headless(o, groups, users_of)
+                    if person is None:
+                        person = self._next
+                        self._next += 1
+                    self._track_person[key] = person
+                users_of.setdefault(person, "")
+            groups.setdefault(person, []).append(o)
+        for user in headsets:
+            users_of.setdefault(self._id_for_user(user), user)
+        people = []
+        for person, user in sorted(users_of.items()):
+            headset = headsets.get(user) if user else None
+            if person in groups:
+                joints, confidence, seen = fuse_joints(groups[person], self.outlier_m)
+                if headset is not None:  # the head from the person's own headset
+                    joints[HEAD] = head_from_headset(headset)
+                    confidence[HEAD] = 1.0
+                    seen[HEAD] = True
+                heading = _heading(headset) if headset is not None else self._body_heading(joints)
+                self._last[person] = _yaw(-heading) @ (joints - joints[HEAD]).T
+            elif headset is not None:
+                joints, confidence, seen = self._fallback(person, headset)
+            else:
+                continue  # someone without a headset whom nobody sees now: not in this state
+            people.append(FusedPerson(person, user, joints, confidence, seen))
+        return people
+
+    def _nearest_headless(self, o: Observation, groups: dict, users_of: dict) -> int | None:
+        best, best_distance = None, self.gate_m
+        for person, members in groups.items():
+            if users_of.get(person):
+                continue
+            distance = float(np.linalg.norm(members[0].joints[HEAD] - o.joints[HEAD]))
+            if distance < best_distance and all(m.observer != o.observer for m in members):
+                best, best_distance = person, distance
+        return best
+
+    @staticmethod
+    def _body_heading(joints: np.ndarray) -> float:
+        # facing: perpendicular to the shoulders, horizontal (left to right shoulder is -x when facing +z)
+        across = joints[JOINTS.index("left_shoulder")] - joints[JOINTS.index("right_shoulder")]
+        return math.atan2(-across[2], across[0])
+
+    def _fallback(self, person: int, headset: np.ndarray):
+        head = head_from_headset(headset)
+        heading = _heading(headset)
+        last = self._last.get(person)
+        if last is not None:
+            body = (_yaw(heading) @ last).T
+        else:
+            if self._template is None:
+                self._template = _standing_body()
+            body = (_yaw(heading) @ self._template.T).T
+        joints = head + body
+        confidence = np.zeros(len(JOINTS))
+        confidence[HEAD] = 1.0
+        seen = np.zeros(len(JOINTS), bool)
+        return joints, confidence, seen
