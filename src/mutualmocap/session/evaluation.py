@@ -1,5 +1,5 @@
-"""Association and fusion measured on a synthetic scenario, end to end (issue 6's targets;
-docs/fusion.md): every headset's recording goes through the node (transform+fill, level Base),
+"""Association, fusion and co-location measured on a synthetic scenario, end to end (issue 6's
+targets; docs/fusion.md): every headset's recording goes through the node (transform+fill, level Base),
 its skeletons (in the world, by the pose the headset believes) and the believed headset poses
 go to :class:`~.fusion.SessionFusion` frame by frame, and the result is scored against the
 truth.
@@ -23,10 +23,33 @@ from ..geometry import invert_rigid
 from ..skeleton import JOINTS
 from .fusion import Observation, SessionFusion, associate
 
-__all__ = ["evaluate_fusion"]
+__all__ = ["evaluate_fusion", "evaluate_colocation"]
 
 TORSO = JOINTS.index("torso")
 BODY = np.array([j != "head" for j in JOINTS])
+
+
+def _streams(scenario: str, seed: int, seconds: float, frame_rate_hz: float, body_assets) -> list:
+    """Every headset's recording through the node: [(user, wearer, [(frame, NodeFrame,
+    world_from_hmd believed)])]."""
+    from ..io.recording import open_recording
+    from ..node import Node
+    from ..synth.headset import camera_mount
+    from ..synth.scenarios import build_scenario, write_scenario
+
+    built = build_scenario(scenario, seed=seed, seconds=seconds, frame_rate_hz=frame_rate_hz, body_assets=body_assets)
+    camera_from_hmd = invert_rigid(camera_mount())
+    streams = []
+    with tempfile.TemporaryDirectory(prefix="mutualmocap-session-") as scratch:
+        for path in write_scenario(built, Path(scratch)):
+            recording = open_recording(path)
+            node = Node(recording.intrinsics, condition="transform+fill")
+            frames = []
+            for frame in recording.frames():
+                result = node.process(frame.depth_m, frame.world_from_camera, frame.timestamp_ns)
+                frames.append((frame, result, frame.world_from_camera @ camera_from_hmd))
+            streams.append((recording.node_id, recording.metadata["wearer"], frames))
+    return streams
 
 
 def evaluate_fusion(scenario: str = "group", *, seed: int = 0, seconds: float = 3.0, frame_rate_hz: float = 15.0,
@@ -34,25 +57,7 @@ def evaluate_fusion(scenario: str = "group", *, seed: int = 0, seconds: float = 
     """Runs ``scenario`` (``face-to-face`` or ``group``) and returns {frames, observations,
     association_correct, association_share, fused_mm, best_single_mm, mean_single_mm,
     multi_view_frames, fused_better_share}."""
-    from ..io.recording import open_recording
-    from ..node import Node
-    from ..synth.headset import camera_mount
-    from ..synth.scenarios import build_scenario, write_scenario
-
-    built = build_scenario(scenario, seed=seed, seconds=seconds, frame_rate_hz=frame_rate_hz, body_assets=body_assets)
-    hmd_from_camera = camera_mount()
-    camera_from_hmd = invert_rigid(hmd_from_camera)
-    with tempfile.TemporaryDirectory(prefix="mutualmocap-fusion-") as scratch:
-        recordings = [open_recording(p) for p in write_scenario(built, Path(scratch))]
-        streams = []
-        for recording in recordings:
-            node = Node(recording.intrinsics, condition="transform+fill")
-            user = recording.node_id
-            frames = []
-            for frame in recording.frames():
-                result = node.process(frame.depth_m, frame.world_from_camera, frame.timestamp_ns)
-                frames.append((frame, result, frame.world_from_camera @ camera_from_hmd))
-            streams.append((user, recording.metadata["wearer"], frames))
+    streams = _streams(scenario, seed, seconds, frame_rate_hz, body_assets)
     fusion = SessionFusion()
     wearer_of = {user: wearer for user, wearer, _ in streams}
     user_of = {wearer: user for user, wearer in wearer_of.items()}
@@ -101,3 +106,43 @@ def evaluate_fusion(scenario: str = "group", *, seed: int = 0, seconds: float = 
             "best_single_mm": round(float(np.mean(best_single)), 1) if best_single else None,
             "mean_single_mm": round(float(np.mean(mean_single)), 1) if mean_single else None,
             "fused_better_share": round(float(np.mean(better)), 3) if better else None}
+
+
+def evaluate_colocation(*, seed: int = 0, seconds: float = 10.0, frame_rate_hz: float = 15.0, body_assets=None,
+                        offset_yaw_deg: float = 70.0, offset_m=(1.5, 0.0, -2.0)) -> dict:
+    """Face to face, headset 2 tracking in a space of its own (``local_from_world``: a turn of
+    ``offset_yaw_deg`` about +Y and a shift of ``offset_m``); its ``session_from_local`` from
+    the two headsets watching each other for ``seconds`` (the session's frame is headset 1's),
+    against the truth: {pairs, kept, rms_m, yaw_error_deg, position_error_m (at the users'
+    heads)}."""
+    from .colocation import colocate
+    from .fusion import HEAD, head_from_headset
+
+    streams = _streams("face-to-face", seed, seconds, frame_rate_hz, body_assets)
+    (user_a, wearer_a, frames_a), (user_b, wearer_b, frames_b) = streams
+    angle = np.radians(offset_yaw_deg)
+    local_from_world = np.eye(4)
+    local_from_world[:3, :3] = [[np.cos(angle), 0.0, np.sin(angle)], [0.0, 1.0, 0.0], [-np.sin(angle), 0.0, np.cos(angle)]]
+    local_from_world[:3, 3] = offset_m
+
+    def to_local(points):
+        return points @ local_from_world[:3, :3].T + local_from_world[:3, 3]
+
+    local, session = [], []
+    for (frame_a, seen_a, hmd_a), (frame_b, seen_b, hmd_b) in zip(frames_a, frames_b):
+        # A sees B: B's head in the session (A's frame) against B's own report (B's frame)
+        for p in seen_a.people:
+            session.append(p.joints_in_world[HEAD])
+            local.append(to_local(head_from_headset(hmd_b)))
+        # B sees A: A's head in B's frame against A's own report (the session's)
+        for p in seen_b.people:
+            local.append(to_local(p.joints_in_world[HEAD]))
+            session.append(head_from_headset(hmd_a))
+    transform, fit = colocate(np.array(local), np.array(session))
+    truth = invert_rigid(local_from_world)
+    heads = np.array([to_local(head_from_headset(h)) for h in (frames_a[-1][2], frames_b[-1][2])])
+    error = np.linalg.norm(heads @ transform[:3, :3].T + transform[:3, 3] - (heads @ truth[:3, :3].T + truth[:3, 3]),
+                           axis=1)
+    yaw_error = np.degrees(np.arccos(np.clip((np.trace(transform[:3, :3].T @ truth[:3, :3]) - 1) / 2, -1, 1)))
+    return {**fit, "seed": seed, "seconds": seconds, "yaw_error_deg": round(float(yaw_error), 3),
+            "position_error_m": round(float(error.max()), 4)}
