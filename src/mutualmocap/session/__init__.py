@@ -1,8 +1,8 @@
 """The session (issue 6): what the nodes and the hub say to each other (``protocol``), how their
 clocks are compared (``clock``), whose body a skeleton is and one skeleton per person from
 several observers (``fusion``), each headset's space from mutual observation
-(``colocation``), all measured end to end by ``evaluation``. The transport, the hub process and
-the sinks are not built yet."""
+(``colocation``), all measured end to end by ``evaluation``; the ZeroMQ hub and a node's
+connection (``hub``). Security, the CLI, the recorder and the sinks are not built yet."""
 
 from .clock import ClockSync
 from .colocation import colocate, fit_yaw_translation

@@ -1,0 +1,244 @@
+"""The hub and a node's connection to it, over ZeroMQ (issue 6; docs/protocol.md).
+
+Nodes PUBlish their messages to the hub's SUB socket (``inbound``); the hub PUBlishes pongs and
+the session state on its PUB socket (``outbound``), to which every node SUBscribes. PUB never
+blocks a sender: a slow subscriber loses messages (ZeroMQ's high-water mark), the sender never
+waits.
+
+Times: a node stamps ``t_ns`` with its own clock, and stamps ``pose_t_ns`` and
+``capture_t_ns`` with the hub's once it has a clock estimate (:class:`NodeClient` converts with
+its :class:`~.clock.ClockSync`), so that the hub compares every node's data on one clock.
+
+:class:`Hub` keeps, per node, the last headset pose and the last skeletons, drops duplicates and
+messages older than the last one from that node (by ``seq``), counts every refused message by
+kind and logs each kind once (a node's hello restarts its counter, so a crashed node rejoins),
+and publishes the fused state (:class:`~.fusion.SessionFusion`)
+at ``rate_hz``. Not built yet: CurveZMQ security, the CLI, the recorder and the sinks.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import Counter
+
+import numpy as np
+
+from .clock import ClockSync
+from .fusion import Observation, SessionFusion
+from .protocol import (ClockPing, ClockPong, HeadsetPose, Heartbeat, Hello, ObservedPerson, PersonState,
+                       ProtocolError, SessionState, Skeletons, decode, encode)
+
+__all__ = ["Hub", "NodeClient"]
+
+log = logging.getLogger("mutualmocap.hub")
+HUB_ID = "hub"
+
+
+def _now_ns() -> int:
+    return time.monotonic_ns()
+
+
+class Hub:
+    """The session's hub. inbound, outbound: ZeroMQ endpoints to bind (``tcp://127.0.0.1:*``
+    picks free ports; see ``inbound_endpoint``). rate_hz: state messages per second.
+    fresh_ns: observations older than this (hub clock) are not fused."""
+
+    def __init__(self, inbound: str = "tcp://127.0.0.1:*", outbound: str = "tcp://127.0.0.1:*", *,
+                 rate_hz: float = 60.0, fresh_ns: int = 200_000_000):
+        import zmq
+
+        if not (isinstance(rate_hz, (int, float)) and 0 < rate_hz <= 1000):
+            raise ValueError(f"rate_hz: expected (0, 1000] states per second, got {rate_hz!r}")
+        self._zmq = zmq
+        self._context = zmq.Context.instance()
+        self._in = self._context.socket(zmq.SUB)
+        self._in.setsockopt(zmq.SUBSCRIBE, b"")
+        self._in.setsockopt(zmq.LINGER, 0)
+        self._in.bind(inbound)
+        self._out = self._context.socket(zmq.PUB)
+        self._out.setsockopt(zmq.LINGER, 0)
+        self._out.bind(outbound)
+        self.inbound_endpoint = self._in.getsockopt(zmq.LAST_ENDPOINT).decode()
+        self.outbound_endpoint = self._out.getsockopt(zmq.LAST_ENDPOINT).decode()
+        self.period_ns = int(1e9 / rate_hz)
+        self.fresh_ns = int(fresh_ns)
+        self.fusion = SessionFusion()
+        self.nodes: dict[str, dict] = {}       # node -> {hello, last_seen_ns, seq}
+        self.headsets: dict[str, tuple[int, np.ndarray]] = {}
+        self.skeletons: dict[str, Skeletons] = {}
+        self.refused: Counter = Counter()      # kind of problem -> count
+        self.states_sent = 0
+        self._seq = 0
+        self._stop = threading.Event()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def close(self) -> None:
+        self._in.close()
+        self._out.close()
+
+    def run(self) -> None:
+        """Receives and publishes until :meth:`stop` (call it from another thread)."""
+        poller = self._zmq.Poller()
+        poller.register(self._in, self._zmq.POLLIN)
+        next_state = _now_ns() + self.period_ns
+        while not self._stop.is_set():
+            wait_ms = max(0, (next_state - _now_ns()) // 1_000_000)
+            if poller.poll(min(wait_ms, 50)):
+                while True:
+                    try:
+                        data = self._in.recv(self._zmq.NOBLOCK)
+                    except self._zmq.Again:
+                        break
+                    self.receive(data, _now_ns())
+            if _now_ns() >= next_state:
+                self._send(self.state(next_state))
+                self.states_sent += 1
+                next_state += self.period_ns
+                if next_state < _now_ns():  # fell behind (a stall): skip, never burst
+                    next_state = _now_ns() + self.period_ns
+
+    def receive(self, data: bytes, received_ns: int) -> None:
+        """One inbound message; anything wrong is counted and logged once per kind, never raised."""
+        try:
+            message = decode(data)
+        except ProtocolError as error:
+            self._refuse("malformed", str(error))
+            return
+        node = self.nodes.setdefault(message.node, {"hello": None, "last_seen_ns": 0, "seq": -1})
+        if isinstance(message, Hello):  # a node (re)joins: its counter starts again
+            node["seq"] = message.seq - 1
+        if message.seq <= node["seq"]:
+            self._refuse("duplicate or out of order", f"{message.node} seq {message.seq} after {node['seq']}")
+            return
+        node["seq"] = message.seq
+        node["last_seen_ns"] = received_ns
+        if isinstance(message, Hello):
+            node["hello"] = message
+        elif isinstance(message, ClockPing):
+            self._send(ClockPong(HUB_ID, self._next_seq(), _now_ns(), ping_node=message.node, ping_seq=message.seq,
+                                 t0_ns=message.t_ns, t1_ns=received_ns))
+        elif isinstance(message, HeadsetPose):
+            self.headsets[message.node] = (message.pose_t_ns, message.world_from_hmd)
+        elif isinstance(message, Skeletons):
+            self.skeletons[message.node] = message
+        elif not isinstance(message, Heartbeat):
+            self._refuse("unexpected kind", f"{message.node} sent a {type(message).__name__}")
+
+    def state(self, t_ns: int) -> SessionState:
+        """The fused state at ``t_ns`` (hub clock) from what is fresh."""
+        observations = [Observation(node, p.track_id, s.capture_t_ns, p.joints, p.confidence, p.supported)
+                        for node, s in self.skeletons.items() if t_ns - s.capture_t_ns <= self.fresh_ns
+                        for p in s.people]
+        headsets = {node: pose for node, (when, pose) in self.headsets.items()
+                    if t_ns - when <= 5 * self.fresh_ns and self._has_headset(node)}
+        people = self.fusion.update(t_ns, observations, headsets)
+        return SessionState(HUB_ID, self._next_seq(), _now_ns(), state_t_ns=t_ns,
+                            people=tuple(PersonState(p.person, p.user, p.joints, p.confidence, p.seen) for p in people))
+
+    def _has_headset(self, node: str) -> bool:
+        hello = self.nodes.get(node, {}).get("hello")
+        return hello is None or hello.has_headset
+
+    def _send(self, message) -> None:
+        try:
+            self._out.send(encode(message), self._zmq.NOBLOCK)
+        except self._zmq.Again:  # no subscriber keeps up: the state is dropped, never queued
+            self._refuse("send dropped", "a subscriber is too slow")
+
+    def _next_seq(self) -> int:
+        self._seq += 1
+        return self._seq
+
+    def _refuse(self, kind: str, detail: str) -> None:
+        self.refused[kind] += 1
+        if self.refused[kind] == 1:
+            log.warning("hub: refused a message (%s): %s; further ones are counted, not logged", kind, detail)
+
+
+class NodeClient:
+    """A node's connection to a hub: ``hub_inbound`` (where the hub receives) and
+    ``hub_outbound`` (where it publishes). Keeps a :class:`ClockSync` from ping/pong and the
+    latest state."""
+
+    def __init__(self, node: str, hub_inbound: str, hub_outbound: str, *, has_headset: bool = True,
+                 sensor: str = "", software: str = ""):
+        import zmq
+
+        self._zmq = zmq
+        context = zmq.Context.instance()
+        self._out = context.socket(zmq.PUB)
+        self._out.setsockopt(zmq.LINGER, 0)
+        self._out.connect(hub_inbound)
+        self._in = context.socket(zmq.SUB)
+        self._in.setsockopt(zmq.SUBSCRIBE, b"")
+        self._in.setsockopt(zmq.LINGER, 0)
+        self._in.connect(hub_outbound)
+        self.node = node
+        self.clock = ClockSync()
+        self.state: SessionState | None = None
+        self._seq = 0
+        self._hello = (sensor, has_headset, software)
+
+    def close(self) -> None:
+        self._in.close()
+        self._out.close()
+
+    def _send(self, message) -> None:
+        self._out.send(encode(message), self._zmq.NOBLOCK)
+
+    def _next(self) -> tuple[int, int]:
+        self._seq += 1
+        return self._seq, _now_ns()
+
+    def _hub_time(self, node_t_ns: int) -> int:
+        return self.clock.to_hub(node_t_ns) if self.clock.samples else int(node_t_ns)
+
+    def hello(self) -> None:
+        sensor, has_headset, software = self._hello
+        self._send(Hello(self.node, *self._next(), sensor=sensor, has_headset=has_headset, software=software))
+
+    def heartbeat(self) -> None:
+        self._send(Heartbeat(self.node, *self._next()))
+
+    def ping(self) -> None:
+        self._send(ClockPing(self.node, *self._next()))
+
+    def send_pose(self, world_from_hmd, pose_t_ns: int) -> None:
+        """The headset's pose captured at ``pose_t_ns`` (this node's clock)."""
+        self._send(HeadsetPose(self.node, *self._next(), pose_t_ns=self._hub_time(pose_t_ns),
+                               world_from_hmd=world_from_hmd))
+
+    def send_skeletons(self, people, capture_t_ns: int) -> None:
+        """People (``NodePerson``s or anything with track_id, joints_in_world, confidence,
+        supported) seen in the frame captured at ``capture_t_ns`` (this node's clock)."""
+        observed = tuple(ObservedPerson(p.track_id, p.joints_in_world, p.confidence, p.supported) for p in people)
+        self._send(Skeletons(self.node, *self._next(), capture_t_ns=self._hub_time(capture_t_ns), people=observed))
+
+    def poll(self, timeout_ms: int = 0) -> int:
+        """Reads what the hub sent (pongs update the clock, states replace ``state``); returns
+        how many messages were read. Malformed ones are skipped."""
+        count = 0
+        if not self._in.poll(timeout_ms):
+            return 0
+        while True:
+            try:
+                data = self._in.recv(self._zmq.NOBLOCK)
+            except self._zmq.Again:
+                return count
+            received = _now_ns()
+            count += 1
+            try:
+                message = decode(data)
+            except ProtocolError:
+                continue
+            if isinstance(message, ClockPong) and message.ping_node == self.node:
+                try:
+                    self.clock.add(message.t0_ns, message.t1_ns, message.t_ns, received)
+                except ValueError:
+                    continue
+            elif isinstance(message, SessionState):
+                self.state = message

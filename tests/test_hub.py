@@ -1,0 +1,116 @@
+"""The hub and node connections over ZeroMQ on loopback (mutualmocap.session.hub)."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from mutualmocap.session.fusion import _standing_body, head_from_headset
+from mutualmocap.session.hub import Hub, NodeClient
+from mutualmocap.session.protocol import Heartbeat, encode
+
+
+class Person:
+    def __init__(self, track_id, joints):
+        self.track_id, self.joints_in_world = track_id, joints
+        self.confidence, self.supported = np.full(15, 0.8), np.ones(15, bool)
+
+
+def hmd_at(x, z, heading):
+    c, s = math.cos(heading), math.sin(heading)
+    pose = np.eye(4)
+    pose[:3, :3] = [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]
+    pose[:3, 3] = [x, 1.65, z]
+    return pose
+
+
+def body_of(pose):
+    heading = math.atan2(pose[0, 2], pose[2, 2])
+    c, s = math.cos(heading), math.sin(heading)
+    return head_from_headset(pose) + _standing_body() @ np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]).T
+
+
+@pytest.fixture
+def hub():
+    hub = Hub(rate_hz=100.0)
+    thread = threading.Thread(target=hub.run, daemon=True)
+    thread.start()
+    yield hub
+    hub.stop()
+    thread.join(timeout=5)
+    hub.close()
+
+
+def until(condition, seconds=5.0, step=None):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        if step is not None:
+            step()
+        if condition():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def test_two_headsets_see_each_other_through_the_hub(hub):
+    a = NodeClient("headset1", hub.inbound_endpoint, hub.outbound_endpoint)
+    b = NodeClient("headset2", hub.inbound_endpoint, hub.outbound_endpoint)
+    pose_a, pose_b = hmd_at(0.0, 0.0, 0.0), hmd_at(0.2, 2.0, math.pi)
+
+    def step():
+        for node, mine, other in ((a, pose_a, pose_b), (b, pose_b, pose_a)):
+            node.hello() if node.state is None else None
+            node.ping()
+            now = time.monotonic_ns()
+            node.send_pose(mine, now)
+            node.send_skeletons([Person(1, body_of(other))], now)
+            node.poll(5)
+
+    try:
+        def both_seen():
+            state = a.state
+            return state is not None and {p.user for p in state.people} == {"headset1", "headset2"} and \
+                all(p.seen.all() for p in state.people)
+        assert until(both_seen, step=step), a.state
+        # one clock: the offset is within the round trip
+        assert a.clock.samples > 0 and abs(a.clock.offset_ns) <= a.clock.delay_ns
+        person = next(p for p in a.state.people if p.user == "headset2")
+        assert np.allclose(person.joints, body_of(pose_b), atol=1e-5)
+        assert hub.states_sent > 0 and hub.refused["malformed"] == 0
+    finally:
+        a.close()
+        b.close()
+
+
+def test_the_hub_survives_garbage_duplicates_and_a_rejoin(hub):
+    sender = NodeClient("headset1", hub.inbound_endpoint, hub.outbound_endpoint)
+    try:
+        def flood():
+            sender._out.send(b"\x00garbage")
+            sender._out.send(encode(Heartbeat("headset1", 0, 0)))  # seq 0 after a hello of seq >= 1
+            sender.hello()
+        assert until(lambda: hub.refused["malformed"] > 0 and hub.refused["duplicate or out of order"] > 0, step=flood)
+        # a node that crashed comes back with its counter from 1: its hello is accepted
+        for _ in range(30):
+            sender.heartbeat()
+        assert until(lambda: hub.nodes["headset1"]["seq"] >= 30)
+        before = hub.nodes["headset1"]["seq"]
+        again = NodeClient("headset1", hub.inbound_endpoint, hub.outbound_endpoint)
+        try:
+            assert until(lambda: hub.nodes["headset1"]["seq"] < before, step=again.hello)
+        finally:
+            again.close()
+        # the hub still publishes
+        sent = hub.states_sent
+        assert until(lambda: hub.states_sent > sent + 5)
+    finally:
+        sender.close()
+
+
+def test_bad_rate_is_named():
+    with pytest.raises(ValueError, match="rate_hz: expected"):
+        Hub(rate_hz=0)
