@@ -114,3 +114,62 @@ def test_the_hub_survives_garbage_duplicates_and_a_rejoin(hub):
 def test_bad_rate_is_named():
     with pytest.raises(ValueError, match="rate_hz: expected"):
         Hub(rate_hz=0)
+
+
+def run_cli(*args, **kwargs):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "mutualmocap.cli", *args], capture_output=True, text=True, **kwargs)
+
+
+def free_port_pair() -> int:
+    import socket
+
+    for _ in range(50):
+        with socket.socket() as a, socket.socket() as b:
+            a.bind(("127.0.0.1", 0))
+            port = a.getsockname()[1]
+            try:
+                b.bind(("127.0.0.1", port + 1))
+            except OSError:
+                continue
+            return port
+    raise RuntimeError("no free pair of ports")
+
+
+def test_hub_and_two_nodes_from_the_command_line(tmp_path):
+    import subprocess
+    import sys
+
+    synth = run_cli("synth", "face-to-face", "--out", str(tmp_path), "--seconds", "1.5", "--rate", "15")
+    assert synth.returncode == 0, synth.stderr
+    port = free_port_pair()
+    hub = subprocess.Popen([sys.executable, "-m", "mutualmocap.cli", "hub", "--port", str(port), "--seconds", "8"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(1.0)
+        nodes = [subprocess.Popen([sys.executable, "-m", "mutualmocap.cli", "node", str(tmp_path / f"headset{k}.mcap"),
+                                   "--hub", f"tcp://127.0.0.1:{port}", "--realtime"],
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for k in (1, 2)]
+        outputs = [n.communicate(timeout=60) for n in nodes]
+        for node, (out, err) in zip(nodes, outputs):
+            assert node.returncode == 0, err
+            assert "23 frames" in out and "clock offset unknown" not in out, out
+        out, err = hub.communicate(timeout=30)
+    finally:
+        hub.kill()
+    assert hub.returncode == 0, err
+    assert "nodes: headset1, headset2" in out and "refused: none" in out, out
+
+
+def test_hub_and_node_bad_arguments(tmp_path):
+    result = run_cli("hub", "--host", "0.0.0.0", "--seconds", "1")
+    assert result.returncode == 2 and "--host: expected a loopback address" in result.stderr
+    result = run_cli("hub", "--port", "70000", "--seconds", "1")
+    assert result.returncode == 2 and "--port: expected a port in [1, 65534]" in result.stderr
+    result = run_cli("node", str(tmp_path / "none.mcap"))
+    assert result.returncode == 2 and "recording: expected a recording file" in result.stderr
+    (tmp_path / "x.mcap").write_bytes(b"")
+    result = run_cli("node", str(tmp_path / "x.mcap"), "--hub", "udp://somewhere")
+    assert result.returncode == 2 and "--hub: expected tcp://HOST:PORT" in result.stderr

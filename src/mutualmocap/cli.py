@@ -185,6 +185,30 @@ def _parser() -> argparse.ArgumentParser:
                           "as a fourth condition (models/body_tracker_augmented.mmtrack in the repository)")
     evaluate.set_defaults(run=_eval)
 
+    hub = commands.add_parser(
+        "hub", help="run the session hub (docs/protocol.md)",
+        description="Runs the session hub: nodes publish to tcp://HOST:PORT, the hub publishes pongs and "
+        "the fused state of everyone to tcp://HOST:PORT+1 at --rate. Prints a status line each second "
+        "and a summary at the end (Ctrl-C or --seconds). Loopback only for now: CurveZMQ security, "
+        "which listening beyond it needs, is not built yet.")
+    hub.add_argument("--host", default="127.0.0.1", help="address to listen on (default: %(default)s; loopback only)")
+    hub.add_argument("--port", type=int, default=5555, help="inbound port; the state goes out on PORT+1 (default: %(default)s)")
+    hub.add_argument("--rate", type=float, default=60.0, help="state messages per second (default: %(default)s)")
+    hub.add_argument("--seconds", type=float, help="stop after this long (default: until Ctrl-C)")
+    hub.set_defaults(run=_hub)
+
+    node = commands.add_parser(
+        "node", help="run a node on a recording and send what it sees to a hub",
+        description="Tracks every frame of RECORDING with the node (docs/node.md) and sends the hub a hello, "
+        "the headset pose (when the recording's camera is worn), the skeletons in the world and a clock "
+        "ping each second; prints what the hub's state holds at the end.")
+    node.add_argument("recording", type=Path, help="a mutualmocap recording (.mcap)")
+    node.add_argument("--hub", default="tcp://127.0.0.1:5555", help="the hub's inbound endpoint (default: %(default)s)")
+    node.add_argument("--condition", choices=("naive", "transform", "transform+fill"), default="transform+fill",
+                      help="the correction (default: %(default)s)")
+    node.add_argument("--realtime", action="store_true", help="pace the frames at the recording's times")
+    node.set_defaults(run=_node)
+
     sensors = commands.add_parser("sensors", help="list the built-in sensor profiles")
     sensors.add_argument("--json", action="store_true", help="print JSON")
     sensors.set_defaults(run=_sensors)
@@ -412,6 +436,112 @@ def _eval(args) -> int:
           f"transform+fill at {targets['fps_ratio']['value']:.0%} of naive's frames/s "
           f"({'met' if targets['fps_ratio']['met'] else 'not met'}); node {targets['node_fps']['value']} frames/s "
           f"({'met' if targets['node_fps']['met'] else 'not met'})")
+    return 0
+
+
+def _hub_endpoints(host: str, port: int, flag: str) -> tuple[str, str]:
+    if host not in ("127.0.0.1", "localhost", "::1"):
+        raise ValueError(f"{flag}: expected a loopback address (127.0.0.1): listening beyond it needs CurveZMQ "
+                         f"security, which is not built yet; got {host!r}")
+    if not 1 <= port <= 65534:
+        raise ValueError(f"--port: expected a port in [1, 65534] (PORT+1 is used too), got {port}")
+    return f"tcp://{host}:{port}", f"tcp://{host}:{port + 1}"
+
+
+def _hub(args) -> int:
+    import threading
+
+    from .session.hub import Hub
+
+    inbound, outbound = _hub_endpoints(args.host, args.port, "--host")
+    if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
+        raise ValueError(f"--seconds: expected a positive duration, got {args.seconds}")
+    try:
+        hub = Hub(inbound, outbound, rate_hz=args.rate)
+    except Exception as error:  # zmq.ZMQError: the port is taken
+        if type(error).__name__ == "ZMQError":
+            raise OSError(f"--port: could not listen on {inbound} and {outbound}: {error}") from None
+        raise
+    thread = threading.Thread(target=hub.run, daemon=True)
+    thread.start()
+    print(f"hub: nodes publish to {hub.inbound_endpoint}; state at {args.rate:g}/s on {hub.outbound_endpoint}",
+          flush=True)
+    start = time.monotonic()
+    try:
+        while args.seconds is None or time.monotonic() - start < args.seconds:
+            time.sleep(min(1.0, max(0.0, (args.seconds or 1.0) - (time.monotonic() - start))))
+            state = hub.last_state
+            people = "no state yet" if state is None else f"{len(state.people)} people in the state"
+            refused = ", ".join(f"{k} {v}" for k, v in sorted(hub.refused.items())) or "none"
+            print(f"hub: {len(hub.nodes)} nodes, {people}, {hub.states_sent} states sent, refused: {refused}",
+                  flush=True)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        hub.stop()
+        thread.join(timeout=5)
+        hub.close()
+    print(f"hub: stopped after {time.monotonic() - start:.1f} s, {hub.states_sent} states sent, nodes: "
+          f"{', '.join(sorted(hub.nodes)) or 'none'}")
+    return 0
+
+
+def _node(args) -> int:
+    from .geometry import invert_rigid
+    from .io.recording import open_recording
+    from .node import Node
+    from .session.hub import NodeClient
+    from .synth.headset import camera_mount
+
+    if not args.recording.is_file():
+        raise FileNotFoundError(f"recording: expected a recording file, {args.recording} is not a file")
+    host, _, port = args.hub.removeprefix("tcp://").rpartition(":")
+    if not args.hub.startswith("tcp://") or not port.isdigit():
+        raise ValueError(f"--hub: expected tcp://HOST:PORT, got {args.hub!r}")
+    inbound, outbound = f"tcp://{host}:{port}", f"tcp://{host}:{int(port) + 1}"
+    recording = open_recording(args.recording)
+    worn = recording.metadata.get("wearer") is not None
+    camera_from_hmd = invert_rigid(camera_mount())
+    client = NodeClient(recording.node_id, inbound, outbound, has_headset=worn,
+                        sensor=str(recording.metadata.get("sensor", "")), software=f"mutualmocap {_version()}")
+    node = Node(recording.intrinsics, condition=args.condition)
+    progress = _Progress(f"node {recording.node_id}")
+    frames = sent = 0
+    start = time.monotonic_ns()
+    first_ns = None
+    last_ping = 0
+    try:
+        time.sleep(0.3)  # PUB/SUB: the first messages after connecting are lost until the link is up
+        client.hello()
+        for frame in recording.frames():
+            if first_ns is None:
+                first_ns = frame.timestamp_ns
+            if args.realtime:
+                delay = (frame.timestamp_ns - first_ns) - (time.monotonic_ns() - start)
+                if delay > 0:
+                    time.sleep(delay * 1e-9)
+            now = time.monotonic_ns()
+            if now - last_ping > 1_000_000_000:
+                client.ping()
+                last_ping = now
+            result = node.process(frame.depth_m, frame.world_from_camera, frame.timestamp_ns)
+            if worn:
+                client.send_pose(frame.world_from_camera @ camera_from_hmd, now)
+            client.send_skeletons(result.people, now)
+            sent += len(result.people)
+            client.poll(0)
+            frames += 1
+            progress(frames, len(recording))
+        client.poll(300)
+    finally:
+        progress.finish()
+        client.close()
+    state = client.state
+    offset = client.clock.offset_ns
+    print(f"node {recording.node_id}: {frames} frames, {sent} skeletons sent to {inbound}; clock offset "
+          + (f"{offset / 1e6:.3f} ms (within {client.clock.delay_ns / 2e6:.3f})" if offset is not None else "unknown")
+          + "; last state: " + ("none received" if state is None else
+                                f"{len(state.people)} people ({', '.join(p.user or 'no headset' for p in state.people)})"))
     return 0
 
 

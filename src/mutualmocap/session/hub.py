@@ -70,6 +70,7 @@ class Hub:
         self.skeletons: dict[str, Skeletons] = {}
         self.refused: Counter = Counter()      # kind of problem -> count
         self.states_sent = 0
+        self.last_state: SessionState | None = None
         self._seq = 0
         self._stop = threading.Event()
 
@@ -95,7 +96,8 @@ class Hub:
                         break
                     self.receive(data, _now_ns())
             if _now_ns() >= next_state:
-                self._send(self.state(next_state))
+                self.last_state = self.state(next_state)
+                self._send(self.last_state)
                 self.states_sent += 1
                 next_state += self.period_ns
                 if next_state < _now_ns():  # fell behind (a stall): skip, never burst
