@@ -195,7 +195,18 @@ def _parser() -> argparse.ArgumentParser:
     hub.add_argument("--port", type=int, default=5555, help="inbound port; the state goes out on PORT+1 (default: %(default)s)")
     hub.add_argument("--rate", type=float, default=60.0, help="state messages per second (default: %(default)s)")
     hub.add_argument("--seconds", type=float, help="stop after this long (default: until Ctrl-C)")
+    hub.add_argument("--record", type=Path, help="write every message in and out to this session file (not overwritten)")
     hub.set_defaults(run=_hub)
+
+    replay = commands.add_parser(
+        "replay", help="summarise a session file, or send its node messages to a hub again",
+        description="Reads a session file written by `mutualmocap hub --record` and prints what it holds: "
+        "messages per node and kind, and its length. With --hub, sends its inbound messages (the nodes') "
+        "to that hub again, at their recorded pace (--speed scales it).")
+    replay.add_argument("session", type=Path, help="a session file")
+    replay.add_argument("--hub", help="tcp://HOST:PORT of a hub to send the nodes' messages to")
+    replay.add_argument("--speed", type=float, default=1.0, help="pace factor for --hub (default: %(default)s)")
+    replay.set_defaults(run=_replay)
 
     node = commands.add_parser(
         "node", help="run a node on a recording and send what it sees to a hub",
@@ -456,8 +467,10 @@ def _hub(args) -> int:
     inbound, outbound = _hub_endpoints(args.host, args.port, "--host")
     if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
         raise ValueError(f"--seconds: expected a positive duration, got {args.seconds}")
+    if args.record is not None and args.record.exists():
+        raise FileExistsError(f"--record: expected a new file, {args.record} exists (it is never overwritten)")
     try:
-        hub = Hub(inbound, outbound, rate_hz=args.rate)
+        hub = Hub(inbound, outbound, rate_hz=args.rate, record=args.record)
     except Exception as error:  # zmq.ZMQError: the port is taken
         if type(error).__name__ == "ZMQError":
             raise OSError(f"--port: could not listen on {inbound} and {outbound}: {error}") from None
@@ -483,6 +496,54 @@ def _hub(args) -> int:
         hub.close()
     print(f"hub: stopped after {time.monotonic() - start:.1f} s, {hub.states_sent} states sent, nodes: "
           f"{', '.join(sorted(hub.nodes)) or 'none'}")
+    return 0
+
+
+def _replay(args) -> int:
+    from collections import Counter
+
+    from .session.protocol import ProtocolError, decode
+    from .session.recorder import INBOUND, read_session
+
+    if not args.session.is_file():
+        raise FileNotFoundError(f"session: expected a session file, {args.session} is not a file")
+    if not (math.isfinite(args.speed) and args.speed > 0):
+        raise ValueError(f"--speed: expected a positive pace factor, got {args.speed}")
+    client = None
+    if args.hub is not None:
+        import zmq
+
+        if not args.hub.startswith("tcp://"):
+            raise ValueError(f"--hub: expected tcp://HOST:PORT, got {args.hub!r}")
+        client = zmq.Context.instance().socket(zmq.PUB)
+        client.setsockopt(zmq.LINGER, 1000)
+        client.connect(args.hub)
+        time.sleep(0.3)  # PUB/SUB: let the link come up before the first message
+    kinds: Counter = Counter()
+    first = last = None
+    start = time.monotonic_ns()
+    try:
+        for t_ns, direction, data in read_session(args.session):
+            first = t_ns if first is None else first
+            last = t_ns
+            try:
+                message = decode(data)
+                kinds[(message.node, type(message).__name__, "in" if direction == INBOUND else "out")] += 1
+            except ProtocolError:
+                kinds[("?", "malformed", "in" if direction == INBOUND else "out")] += 1
+            if client is not None and direction == INBOUND:
+                delay = (t_ns - first) / args.speed - (time.monotonic_ns() - start)
+                if delay > 0:
+                    time.sleep(delay * 1e-9)
+                client.send(data)
+    finally:
+        if client is not None:
+            client.close()
+    total = sum(kinds.values())
+    length = 0.0 if first is None else (last - first) * 1e-9
+    print(f"{args.session}: {total} messages over {length:.1f} s" + (f", the nodes' sent to {args.hub}" if client else ""))
+    for (node, kind, direction), count in sorted(kinds.items()):
+        print(f"  {direction:3s} {node:16s} {kind:14s} {count}")
     return 0
 
 

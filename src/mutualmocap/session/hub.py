@@ -13,7 +13,8 @@ its :class:`~.clock.ClockSync`), so that the hub compares every node's data on o
 messages older than the last one from that node (by ``seq``), counts every refused message by
 kind and logs each kind once (a node's hello restarts its counter, so a crashed node rejoins),
 and publishes the fused state (:class:`~.fusion.SessionFusion`)
-at ``rate_hz``. Not built yet: CurveZMQ security, the CLI, the recorder and the sinks.
+at ``rate_hz``, recording every message when asked (:mod:`.recorder`). Not built yet: CurveZMQ
+security and the sinks.
 """
 
 from __future__ import annotations
@@ -46,8 +47,10 @@ class Hub:
     fresh_ns: observations older than this (hub clock) are not fused."""
 
     def __init__(self, inbound: str = "tcp://127.0.0.1:*", outbound: str = "tcp://127.0.0.1:*", *,
-                 rate_hz: float = 60.0, fresh_ns: int = 200_000_000):
+                 rate_hz: float = 60.0, fresh_ns: int = 200_000_000, record=None):
         import zmq
+
+        from .recorder import SessionRecorder
 
         if not (isinstance(rate_hz, (int, float)) and 0 < rate_hz <= 1000):
             raise ValueError(f"rate_hz: expected (0, 1000] states per second, got {rate_hz!r}")
@@ -73,6 +76,8 @@ class Hub:
         self.last_state: SessionState | None = None
         self._seq = 0
         self._stop = threading.Event()
+        # every message in and out, to a session file (docs/protocol.md), when asked
+        self.recorder = SessionRecorder(record) if record is not None else None
 
     def stop(self) -> None:
         self._stop.set()
@@ -80,9 +85,12 @@ class Hub:
     def close(self) -> None:
         self._in.close()
         self._out.close()
+        if self.recorder is not None:
+            self.recorder.close()
 
     def run(self) -> None:
         """Receives and publishes until :meth:`stop` (call it from another thread)."""
+        self.recorder_flushed_ns = _now_ns()
         poller = self._zmq.Poller()
         poller.register(self._in, self._zmq.POLLIN)
         next_state = _now_ns() + self.period_ns
@@ -95,6 +103,9 @@ class Hub:
                     except self._zmq.Again:
                         break
                     self.receive(data, _now_ns())
+            if self.recorder is not None and _now_ns() - self.recorder_flushed_ns >= 1_000_000_000:
+                self.recorder.flush()  # at least each second, even when nothing arrives
+                self.recorder_flushed_ns = _now_ns()
             if _now_ns() >= next_state:
                 self.last_state = self.state(next_state)
                 self._send(self.last_state)
@@ -105,6 +116,8 @@ class Hub:
 
     def receive(self, data: bytes, received_ns: int) -> None:
         """One inbound message; anything wrong is counted and logged once per kind, never raised."""
+        if self.recorder is not None:
+            self.recorder.write(received_ns, 0, data[:1 << 20])
         try:
             message = decode(data)
         except ProtocolError as error:
@@ -146,8 +159,11 @@ class Hub:
         return hello is None or hello.has_headset
 
     def _send(self, message) -> None:
+        data = encode(message)
+        if self.recorder is not None:
+            self.recorder.write(_now_ns(), 1, data)
         try:
-            self._out.send(encode(message), self._zmq.NOBLOCK)
+            self._out.send(data, self._zmq.NOBLOCK)
         except self._zmq.Again:  # no subscriber keeps up: the state is dropped, never queued
             self._refuse("send dropped", "a subscriber is too slow")
 
