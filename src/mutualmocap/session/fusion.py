@@ -78,13 +78,10 @@ def associate(observations: list[Observation], headsets: dict[str, np.ndarray], 
         candidates = [u for u in users if u != observer]
         if not candidates:
             continue
-        cost = np.full((len(indices), len(candidates)), 1e6)
-        for row, k in enumerate(indices):
-            head = observations[k].joints[HEAD]
-            for column, u in enumerate(candidates):
-                distance = float(np.linalg.norm(head - heads[u]))
-                if distance <= gate_m:
-                    cost[row, column] = distance
+        observed = np.array([observations[k].joints[HEAD] for k in indices])          # (M, 3)
+        expected = np.array([heads[u] for u in candidates])                          # (U, 3)
+        distance = np.linalg.norm(observed[:, None, :] - expected[None, :, :], axis=2)
+        cost = np.where(distance <= gate_m, distance, 1e6)
         rows, columns = linear_sum_assignment(cost)
         for row, column in zip(rows, columns):
             if cost[row, column] < 1e6:
@@ -97,34 +94,34 @@ def fuse_joints(observations: list[Observation], outlier_m: float = 0.25) -> tup
 
     Per joint, over the observations that support it with confidence > 0: the weighted median
     position (coordinate-wise, by confidence); those farther than ``outlier_m`` from it are
-    dropped; the rest are averaged by confidence. The confidence is the largest kept one's.
-    Joints nobody supports come from the most confident observation that has them, unseen."""
+    dropped (if that drops all, the most confident stays); the rest are averaged by confidence.
+    The confidence is the largest kept one's. Joints nobody supports come from the most
+    confident observation that has them, unseen, with confidence 0. Vectorised over joints:
+    the hub runs this for every person at its state rate."""
     joints = np.stack([o.joints for o in observations])            # (N, 15, 3)
     confidence = np.stack([o.confidence for o in observations])    # (N, 15)
     supported = np.stack([o.supported for o in observations]) & (confidence > 0)
-    out = np.empty((len(JOINTS), 3))
-    out_confidence = np.zeros(len(JOINTS))
+    weights = np.where(supported, confidence, 0.0)
     seen = supported.any(axis=0)
-    for j in range(len(JOINTS)):
-        use = np.flatnonzero(supported[:, j])
-        if use.size == 0:
-            best = int(np.argmax(confidence[:, j]))
-            out[j] = joints[best, j]
-            continue
-        points, weights = joints[use, j], confidence[use, j]
-        centre = np.array([_weighted_median(points[:, c], weights) for c in range(3)])
-        keep = np.linalg.norm(points - centre, axis=1) <= outlier_m
-        if not keep.any():  # two that disagree: the more confident one
-            keep = weights == weights.max()
-        out[j] = np.average(points[keep], axis=0, weights=weights[keep])
-        out_confidence[j] = float(weights[keep].max())
-    return out, out_confidence, seen
-
-
-def _weighted_median(values: np.ndarray, weights: np.ndarray) -> float:
-    order = np.argsort(values)
-    cumulative = np.cumsum(weights[order])
-    return float(values[order][np.searchsorted(cumulative, 0.5 * cumulative[-1])])
+    count = len(observations)
+    if count == 1:
+        return joints[0].copy(), weights[0].copy(), seen
+    # the weighted median of each joint's coordinates: the first sorted value whose running
+    # weight reaches half the total
+    order = np.argsort(joints, axis=0, kind="stable")
+    ordered = np.take_along_axis(joints, order, axis=0)
+    running = np.cumsum(np.take_along_axis(np.broadcast_to(weights[:, :, None], joints.shape), order, axis=0), axis=0)
+    middle = np.argmax(running >= 0.5 * running[-1:], axis=0)      # (15, 3)
+    centre = np.take_along_axis(ordered, middle[None], axis=0)[0]
+    keep = supported & (np.linalg.norm(joints - centre, axis=2) <= outlier_m)
+    strongest = np.where(supported, weights, -1.0).max(axis=0)
+    keep |= ~keep.any(axis=0) & supported & (weights == strongest)
+    kept = np.where(keep, weights, 0.0)
+    total = kept.sum(axis=0)
+    fused = (kept[:, :, None] * joints).sum(axis=0) / np.where(total > 0, total, 1.0)[:, None]
+    best = joints[np.argmax(confidence, axis=0), np.arange(len(JOINTS))]  # for joints nobody supports
+    out = np.where(seen[:, None], fused, best)
+    return out, kept.max(axis=0), seen
 
 
 def _heading(world_from_hmd: np.ndarray) -> float:

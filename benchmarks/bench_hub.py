@@ -1,0 +1,169 @@
+"""The hub under load (issue 6): N simulated nodes at HZ for S seconds on loopback; JSON out.
+
+The hub runs as its own process (`mutualmocap hub`), as it would in a session. This process
+plays N headset nodes: each sends its headset pose and one skeleton (the next user's, seen
+across a circle) every 1/HZ s, and pings once a second. One subscriber reads every state.
+
+- ``p50_ms``, ``p99_ms``: the hub's added latency per state, from the state's scheduled time
+  (``state_t_ns``, the hub's clock; the same monotonic clock as ours on one machine) to its
+  arrival here: fusing and sending, not the wait for the next tick.
+- ``states``, ``states_lost``: states received, and ticks of the hub's clock with no state
+  (lost on the way, or skipped by a hub that fell behind).
+- ``people_min``: the fewest people a state held after the first second (N expected).
+- ``rss_mb_start``, ``rss_mb_end``: the hub's resident memory after the first second and at
+  the end (growth would show here).
+
+No open peer ships a multi-view skeleton hub to time against; the issue's targets are p99 ≤ 5
+ms, no memory growth and no lost state update for 16 nodes at 60 Hz for 60 s.
+
+    python benchmarks/bench_hub.py [--nodes 16] [--rate 60] [--seconds 60] [--out bench.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from mutualmocap.session.fusion import _standing_body, head_from_headset
+from mutualmocap.session.hub import NodeClient
+from mutualmocap.session.protocol import ProtocolError, SessionState, decode
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--nodes", type=int, default=16)
+    parser.add_argument("--rate", type=float, default=60.0)
+    parser.add_argument("--seconds", type=float, default=60.0)
+    parser.add_argument("--out", help="also write the JSON here")
+    args = parser.parse_args()
+    if not 1 <= args.nodes <= 64 or not 0 < args.rate <= 240 or not 0 < args.seconds <= 3600:
+        parser.error("--nodes in [1, 64], --rate in (0, 240], --seconds in (0, 3600]")
+    import zmq
+
+    port = _free_port_pair()
+    hub = subprocess.Popen([sys.executable, "-m", "mutualmocap.cli", "hub", "--port", str(port), "--rate",
+                            str(args.rate), "--seconds", str(args.seconds + 3)],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(1.0)
+        inbound, outbound = f"tcp://127.0.0.1:{port}", f"tcp://127.0.0.1:{port + 1}"
+        poses = [_hmd_on_circle(k, args.nodes) for k in range(args.nodes)]
+        bodies = [head_from_headset(p) + _standing_body() @ p[:3, :3].T for p in poses]
+        nodes = [NodeClient(f"headset{k + 1}", inbound, outbound) for k in range(args.nodes)]
+        listener = zmq.Context.instance().socket(zmq.SUB)
+        listener.setsockopt(zmq.SUBSCRIBE, b"")
+        listener.connect(outbound)
+        time.sleep(0.5)
+        for node in nodes:
+            node.hello()
+        latencies, ticks, people, rss = [], [], [], {}
+        start = time.monotonic_ns()
+        period = int(1e9 / args.rate)
+        next_send = start
+        last_ping = 0
+        while (now := time.monotonic_ns()) - start < args.seconds * 1e9:
+            if now >= next_send:
+                for k, node in enumerate(nodes):
+                    node.send_pose(poses[k], now)
+                    seen = (k + 1) % args.nodes
+                    node.send_skeletons([_Person(1, bodies[seen])], now)
+                    if now - last_ping > 1e9:
+                        node.ping()
+                if now - last_ping > 1e9:
+                    last_ping = now
+                next_send += period
+            if now - start > 1e9 and "start" not in rss:
+                rss["start"] = _rss_mb(hub.pid)
+            # wait for states until the next send is due (the nodes do not read theirs: a
+            # simulated node decoding every state would load this process, not the hub)
+            wait_ms = max(0, (next_send - time.monotonic_ns()) // 1_000_000)
+            while listener.poll(wait_ms):
+                wait_ms = 0
+                data = listener.recv()
+                arrived = time.monotonic_ns()
+                try:
+                    message = decode(data)
+                except ProtocolError:
+                    continue
+                if isinstance(message, SessionState):
+                    ticks.append(message.state_t_ns)
+                    if arrived - start > 1e9:
+                        latencies.append((arrived - message.state_t_ns) / 1e6)
+                        people.append(len(message.people))
+        rss["end"] = _rss_mb(hub.pid)
+        for node in nodes:
+            node.close()
+        listener.close()
+    finally:
+        hub.terminate()
+        hub.wait(timeout=10)
+    # the hub ticks every period on its clock: a missing tick is a state lost on the way or
+    # skipped by a hub that fell behind
+    gaps = np.diff(np.array(ticks, np.int64)) / period if len(ticks) > 1 else np.array([])
+    lost = int(np.sum(np.maximum(np.rint(gaps) - 1, 0)))
+    result = {"nodes": args.nodes, "rate_hz": args.rate, "seconds": args.seconds, "states": len(ticks),
+              "states_lost": lost,
+              "p50_ms": round(float(np.percentile(latencies, 50)), 3) if latencies else None,
+              "p99_ms": round(float(np.percentile(latencies, 99)), 3) if latencies else None,
+              "people_min": min(people) if people else None,
+              "rss_mb_start": rss.get("start"), "rss_mb_end": rss.get("end")}
+    text = json.dumps(result, indent=2)
+    print(text)
+    if args.out:
+        with open(args.out, "w") as f:
+            f.write(text + "\n")
+    return 0
+
+
+class _Person:
+    def __init__(self, track_id, joints):
+        self.track_id, self.joints_in_world = track_id, joints
+        self.confidence, self.supported = np.full(15, 0.9), np.ones(15, bool)
+
+
+def _hmd_on_circle(k: int, n: int) -> np.ndarray:
+    """Headset k of n on a circle around the origin, level, facing its centre."""
+    radius = max(1.0, 0.5 * n / math.pi)
+    angle = 2 * math.pi * k / n
+    position = np.array([radius * math.sin(angle), 1.65, -radius * math.cos(angle)])
+    heading = math.atan2(-position[0], -position[2])
+    c, s = math.cos(heading), math.sin(heading)
+    pose = np.eye(4)
+    pose[:3, :3] = [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]
+    pose[:3, 3] = position
+    return pose
+
+
+def _rss_mb(pid: int) -> float | None:
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return round(int(line.split()[1]) / 1024, 1)
+    except OSError:
+        return None
+    return None
+
+
+def _free_port_pair() -> int:
+    for _ in range(50):
+        with socket.socket() as a, socket.socket() as b:
+            a.bind(("127.0.0.1", 0))
+            port = a.getsockname()[1]
+            try:
+                b.bind(("127.0.0.1", port + 1))
+            except OSError:
+                continue
+            return port
+    raise RuntimeError("no free pair of ports")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
