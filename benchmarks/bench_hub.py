@@ -7,6 +7,8 @@ across a circle) every 1/HZ s, and pings once a second. One subscriber reads eve
 - ``p50_ms``, ``p99_ms``: the hub's added latency per state, from the state's scheduled time
   (``state_t_ns``, the hub's clock; the same monotonic clock as ours on one machine) to its
   arrival here: fusing and sending, not the wait for the next tick.
+- ``hub_p50_ms``, ``hub_p99_ms``: the same measured inside the hub, from the tick to the send:
+  the hub's own part, without the transport and this process.
 - ``states``, ``states_lost``: states received, and ticks of the hub's clock with no state
   (lost on the way, or skipped by a hub that fell behind).
 - ``people_min``: the fewest people a state held after the first second (N expected).
@@ -50,7 +52,7 @@ def main() -> int:
     port = _free_port_pair()
     hub = subprocess.Popen([sys.executable, "-m", "mutualmocap.cli", "hub", "--port", str(port), "--rate",
                             str(args.rate), "--seconds", str(args.seconds + 3)],
-                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         time.sleep(1.0)
         inbound, outbound = f"tcp://127.0.0.1:{port}", f"tcp://127.0.0.1:{port + 1}"
@@ -101,9 +103,12 @@ def main() -> int:
         for node in nodes:
             node.close()
         listener.close()
+        summary, _ = hub.communicate(timeout=30)  # the hub stops by itself, with its own figures
     finally:
-        hub.terminate()
-        hub.wait(timeout=10)
+        hub.kill()
+    import re
+
+    inside = re.search(r"([\d.]+) ms after the tick \(p50\), ([\d.]+) ms \(p99\)", summary or "")
     # the hub ticks every period on its clock: a missing tick is a state lost on the way or
     # skipped by a hub that fell behind
     gaps = np.diff(np.array(ticks, np.int64)) / period if len(ticks) > 1 else np.array([])
@@ -112,6 +117,8 @@ def main() -> int:
               "states_lost": lost,
               "p50_ms": round(float(np.percentile(latencies, 50)), 3) if latencies else None,
               "p99_ms": round(float(np.percentile(latencies, 99)), 3) if latencies else None,
+              "hub_p50_ms": float(inside.group(1)) if inside else None,
+              "hub_p99_ms": float(inside.group(2)) if inside else None,
               "people_min": min(people) if people else None,
               "rss_mb_start": rss.get("start"), "rss_mb_end": rss.get("end")}
     text = json.dumps(result, indent=2)

@@ -494,7 +494,9 @@ def _hub(args) -> int:
         hub.stop()
         thread.join(timeout=5)
         hub.close()
-    print(f"hub: stopped after {time.monotonic() - start:.1f} s, {hub.states_sent} states sent, nodes: "
+    late = (f"sent {hub.lateness_ms(50):.2f} ms after the tick (p50), {hub.lateness_ms(99):.2f} ms (p99)"
+            if hub.lateness_ns else "no state sent")
+    print(f"hub: stopped after {time.monotonic() - start:.1f} s, {hub.states_sent} states {late}, nodes: "
           f"{', '.join(sorted(hub.nodes)) or 'none'}")
     return 0
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 
 import numpy as np
 
@@ -74,6 +74,8 @@ class Hub:
         self.refused: Counter = Counter()      # kind of problem -> count
         self.states_sent = 0
         self.last_state: SessionState | None = None
+        # per state, how long after its tick it was sent: the hub's own added latency
+        self.lateness_ns: deque[int] = deque(maxlen=1_000_000)
         self._seq = 0
         self._stop = threading.Event()
         # every message in and out, to a session file (docs/protocol.md), when asked
@@ -109,6 +111,7 @@ class Hub:
             if _now_ns() >= next_state:
                 self.last_state = self.state(next_state)
                 self._send(self.last_state)
+                self.lateness_ns.append(_now_ns() - next_state)
                 self.states_sent += 1
                 next_state += self.period_ns
                 if next_state < _now_ns():  # fell behind (a stall): skip, never burst
@@ -153,6 +156,12 @@ class Hub:
         people = self.fusion.update(t_ns, observations, headsets)
         return SessionState(HUB_ID, self._next_seq(), _now_ns(), state_t_ns=t_ns,
                             people=tuple(PersonState(p.person, p.user, p.joints, p.confidence, p.seen) for p in people))
+
+    def lateness_ms(self, percentile: float) -> float | None:
+        """A percentile of how late states went out after their ticks, ms (None before any)."""
+        if not self.lateness_ns:
+            return None
+        return float(np.percentile(np.fromiter(self.lateness_ns, np.int64), percentile)) / 1e6
 
     def _has_headset(self, node: str) -> bool:
         hello = self.nodes.get(node, {}).get("hello")
