@@ -165,7 +165,7 @@ def test_hub_and_two_nodes_from_the_command_line(tmp_path):
 
 def test_hub_and_node_bad_arguments(tmp_path):
     result = run_cli("hub", "--host", "0.0.0.0", "--seconds", "1")
-    assert result.returncode == 2 and "--host: expected a loopback address" in result.stderr
+    assert result.returncode == 2 and "--host: expected a loopback address (127.0.0.1) without --keys" in result.stderr
     result = run_cli("hub", "--port", "70000", "--seconds", "1")
     assert result.returncode == 2 and "--port: expected a port in [1, 65534]" in result.stderr
     result = run_cli("node", str(tmp_path / "none.mcap"))
@@ -173,3 +173,47 @@ def test_hub_and_node_bad_arguments(tmp_path):
     (tmp_path / "x.mcap").write_bytes(b"")
     result = run_cli("node", str(tmp_path / "x.mcap"), "--hub", "udp://somewhere")
     assert result.returncode == 2 and "--hub: expected tcp://HOST:PORT" in result.stderr
+
+
+def test_with_keys_only_the_sessions_nodes_get_in(tmp_path):
+    from mutualmocap.session.security import make_keys
+
+    keys, other = tmp_path / "keys", tmp_path / "other"
+    assert sorted(p.name for p in make_keys(keys)) == ["hub.key", "hub.key_secret", "node.key", "node.key_secret"]
+    make_keys(other)
+    assert (keys / "node.key_secret").stat().st_mode & 0o077 == 0
+    with pytest.raises(FileExistsError, match="never overwritten"):
+        make_keys(keys)
+    hub = Hub(rate_hz=50.0, keys=keys)
+    thread = threading.Thread(target=hub.run, daemon=True)
+    thread.start()
+    member = NodeClient("headset1", hub.inbound_endpoint, hub.outbound_endpoint, keys=keys)
+    stranger = NodeClient("headset2", hub.inbound_endpoint, hub.outbound_endpoint)
+    impostor = NodeClient("headset3", hub.inbound_endpoint, hub.outbound_endpoint, keys=other)
+    try:
+        def step():
+            for node in (member, stranger, impostor):
+                node.hello()
+                node.ping()
+                node.poll(5)
+        assert until(lambda: member.clock.samples > 0 and member.state is not None, step=step)
+        assert until(lambda: hub.refused["unauthenticated"] > 0, step=step)
+        assert set(hub.nodes) == {"headset1"}
+        assert stranger.state is None and impostor.state is None and impostor.clock.samples == 0
+    finally:
+        for node in (member, stranger, impostor):
+            node.close()
+        hub.stop()
+        thread.join(timeout=5)
+        hub.close()
+
+
+def test_keys_from_the_command_line(tmp_path):
+    result = run_cli("keys", "--out", str(tmp_path / "k"))
+    assert result.returncode == 0 and "wrote 4 key files" in result.stdout, result.stderr
+    result = run_cli("keys", "--out", str(tmp_path / "k"))
+    assert result.returncode == 2 and "never overwritten" in result.stderr
+    result = run_cli("hub", "--host", "0.0.0.0", "--seconds", "1")
+    assert result.returncode == 2 and "needs the session's keys" in result.stderr
+    result = run_cli("hub", "--keys", str(tmp_path / "missing"), "--seconds", "1")
+    assert result.returncode == 2 and "--keys: expected a folder of session keys" in result.stderr

@@ -196,7 +196,18 @@ def _parser() -> argparse.ArgumentParser:
     hub.add_argument("--rate", type=float, default=60.0, help="state messages per second (default: %(default)s)")
     hub.add_argument("--seconds", type=float, help="stop after this long (default: until Ctrl-C)")
     hub.add_argument("--record", type=Path, help="write every message in and out to this session file (not overwritten)")
+    hub.add_argument("--keys", type=Path, help="session keys folder (`mutualmocap keys`): CurveZMQ encryption, and "
+                     "only nodes with the key get in; required to listen beyond loopback")
     hub.set_defaults(run=_hub)
+
+    keys = commands.add_parser(
+        "keys", help="make a session's keys (CurveZMQ) for the hub and its nodes",
+        description="Writes a new session's keys into --out: the hub's key pair (hub.key, hub.key_secret) and "
+        "the nodes' (node.key, node.key_secret). Give the folder to `mutualmocap hub --keys` and "
+        "`mutualmocap node --keys`. Existing keys are never overwritten; secret files are readable by their "
+        "owner only.")
+    keys.add_argument("--out", type=Path, required=True, help="folder for the keys")
+    keys.set_defaults(run=_keys)
 
     replay = commands.add_parser(
         "replay", help="summarise a session file, or send its node messages to a hub again",
@@ -218,6 +229,7 @@ def _parser() -> argparse.ArgumentParser:
     node.add_argument("--condition", choices=("naive", "transform", "transform+fill"), default="transform+fill",
                       help="the correction (default: %(default)s)")
     node.add_argument("--realtime", action="store_true", help="pace the frames at the recording's times")
+    node.add_argument("--keys", type=Path, help="the session's keys folder, when the hub uses keys")
     node.set_defaults(run=_node)
 
     sensors = commands.add_parser("sensors", help="list the built-in sensor profiles")
@@ -450,10 +462,11 @@ def _eval(args) -> int:
     return 0
 
 
-def _hub_endpoints(host: str, port: int, flag: str) -> tuple[str, str]:
-    if host not in ("127.0.0.1", "localhost", "::1"):
-        raise ValueError(f"{flag}: expected a loopback address (127.0.0.1): listening beyond it needs CurveZMQ "
-                         f"security, which is not built yet; got {host!r}")
+def _hub_endpoints(host: str, port: int, flag: str, keys) -> tuple[str, str]:
+    if host not in ("127.0.0.1", "localhost", "::1") and keys is None:
+        raise ValueError(f"{flag}: expected a loopback address (127.0.0.1) without --keys: listening beyond it "
+                         f"is encrypted and authenticated, so it needs the session's keys (`mutualmocap keys`); "
+                         f"got {host!r}")
     if not 1 <= port <= 65534:
         raise ValueError(f"--port: expected a port in [1, 65534] (PORT+1 is used too), got {port}")
     return f"tcp://{host}:{port}", f"tcp://{host}:{port + 1}"
@@ -464,21 +477,23 @@ def _hub(args) -> int:
 
     from .session.hub import Hub
 
-    inbound, outbound = _hub_endpoints(args.host, args.port, "--host")
+    inbound, outbound = _hub_endpoints(args.host, args.port, "--host", args.keys)
+    if args.keys is not None and not args.keys.is_dir():
+        raise FileNotFoundError(f"--keys: expected a folder of session keys, {args.keys} is not a folder")
     if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
         raise ValueError(f"--seconds: expected a positive duration, got {args.seconds}")
     if args.record is not None and args.record.exists():
         raise FileExistsError(f"--record: expected a new file, {args.record} exists (it is never overwritten)")
     try:
-        hub = Hub(inbound, outbound, rate_hz=args.rate, record=args.record)
+        hub = Hub(inbound, outbound, rate_hz=args.rate, record=args.record, keys=args.keys)
     except Exception as error:  # zmq.ZMQError: the port is taken
         if type(error).__name__ == "ZMQError":
             raise OSError(f"--port: could not listen on {inbound} and {outbound}: {error}") from None
         raise
     thread = threading.Thread(target=hub.run, daemon=True)
     thread.start()
-    print(f"hub: nodes publish to {hub.inbound_endpoint}; state at {args.rate:g}/s on {hub.outbound_endpoint}",
-          flush=True)
+    print(f"hub: nodes publish to {hub.inbound_endpoint}; state at {args.rate:g}/s on {hub.outbound_endpoint}"
+          + ("; CurveZMQ with the keys in " + str(args.keys) if args.keys else "; loopback, no keys"), flush=True)
     start = time.monotonic()
     try:
         while args.seconds is None or time.monotonic() - start < args.seconds:
@@ -498,6 +513,15 @@ def _hub(args) -> int:
             if hub.lateness_ns else "no state sent")
     print(f"hub: stopped after {time.monotonic() - start:.1f} s, {hub.states_sent} states {late}, nodes: "
           f"{', '.join(sorted(hub.nodes)) or 'none'}")
+    return 0
+
+
+def _keys(args) -> int:
+    from .session.security import make_keys
+
+    written = make_keys(args.out)
+    print(f"wrote {len(written)} key files to {args.out}: " + ", ".join(p.name for p in written)
+          + ". Give the folder to the hub and to every node of the session; keep the *_secret files private.")
     return 0
 
 
@@ -565,8 +589,11 @@ def _node(args) -> int:
     recording = open_recording(args.recording)
     worn = recording.metadata.get("wearer") is not None
     camera_from_hmd = invert_rigid(camera_mount())
+    if args.keys is not None and not args.keys.is_dir():
+        raise FileNotFoundError(f"--keys: expected a folder of session keys, {args.keys} is not a folder")
     client = NodeClient(recording.node_id, inbound, outbound, has_headset=worn,
-                        sensor=str(recording.metadata.get("sensor", "")), software=f"mutualmocap {_version()}")
+                        sensor=str(recording.metadata.get("sensor", "")), software=f"mutualmocap {_version()}",
+                        keys=args.keys)
     node = Node(recording.intrinsics, condition=args.condition)
     progress = _Progress(f"node {recording.node_id}")
     frames = sent = 0

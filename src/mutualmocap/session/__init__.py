@@ -2,7 +2,8 @@
 clocks are compared (``clock``), whose body a skeleton is and one skeleton per person from
 several observers (``fusion``), each headset's space from mutual observation
 (``colocation``), all measured end to end by ``evaluation``; the ZeroMQ hub and a node's
-connection (``hub``). Security, the CLI, the recorder and the sinks are not built yet."""
+connection (``hub``), its session files (``recorder``) and keys (``security``). The sinks are
+not built yet."""
 
 from .clock import ClockSync
 from .colocation import colocate, fit_yaw_translation

@@ -13,8 +13,8 @@ its :class:`~.clock.ClockSync`), so that the hub compares every node's data on o
 messages older than the last one from that node (by ``seq``), counts every refused message by
 kind and logs each kind once (a node's hello restarts its counter, so a crashed node rejoins),
 and publishes the fused state (:class:`~.fusion.SessionFusion`)
-at ``rate_hz``, recording every message when asked (:mod:`.recorder`). Not built yet: CurveZMQ
-security and the sinks.
+at ``rate_hz``, recording every message when asked (:mod:`.recorder`), encrypted and authenticated with the
+session's keys when given (:mod:`.security`). Not built yet: the sinks.
 """
 
 from __future__ import annotations
@@ -47,21 +47,44 @@ class Hub:
     fresh_ns: observations older than this (hub clock) are not fused."""
 
     def __init__(self, inbound: str = "tcp://127.0.0.1:*", outbound: str = "tcp://127.0.0.1:*", *,
-                 rate_hz: float = 60.0, fresh_ns: int = 200_000_000, record=None):
+                 rate_hz: float = 60.0, fresh_ns: int = 200_000_000, record=None, keys=None):
         import zmq
 
         from .recorder import SessionRecorder
 
         if not (isinstance(rate_hz, (int, float)) and 0 < rate_hz <= 1000):
             raise ValueError(f"rate_hz: expected (0, 1000] states per second, got {rate_hz!r}")
+        self.refused: Counter = Counter()      # kind of problem -> count
         self._zmq = zmq
-        self._context = zmq.Context.instance()
+        self._context = zmq.Context()  # its own: a context has at most one authenticator
         self._in = self._context.socket(zmq.SUB)
         self._in.setsockopt(zmq.SUBSCRIBE, b"")
         self._in.setsockopt(zmq.LINGER, 0)
-        self._in.bind(inbound)
         self._out = self._context.socket(zmq.PUB)
         self._out.setsockopt(zmq.LINGER, 0)
+        self._auth = None
+        if keys is not None:
+            # CurveZMQ: both sockets encrypted with the hub's key; only the session's node key
+            # gets in (docs/protocol.md); refusals are counted and logged once
+            from zmq.auth.thread import ThreadAuthenticator
+
+            from .security import AuthLog, hub_keys
+
+            public, secret = hub_keys(keys)
+            self._auth = ThreadAuthenticator(self._context, log=AuthLog(
+                lambda text: self._refuse("unauthenticated", text), log))
+            self._auth.start()
+            self._auth.configure_curve(domain="*", location=str(keys))
+            for sock in (self._in, self._out):
+                sock.curve_secretkey = secret
+                sock.curve_publickey = public
+                sock.curve_server = True
+        # failed handshakes (no key, another session's key) never reach the authenticator:
+        # the sockets' monitors report them
+        failed = (zmq.EVENT_HANDSHAKE_FAILED_NO_DETAIL | zmq.EVENT_HANDSHAKE_FAILED_PROTOCOL
+                  | zmq.EVENT_HANDSHAKE_FAILED_AUTH)
+        self._monitors = [sock.get_monitor_socket(failed) for sock in (self._in, self._out)] if keys else []
+        self._in.bind(inbound)
         self._out.bind(outbound)
         self.inbound_endpoint = self._in.getsockopt(zmq.LAST_ENDPOINT).decode()
         self.outbound_endpoint = self._out.getsockopt(zmq.LAST_ENDPOINT).decode()
@@ -71,7 +94,6 @@ class Hub:
         self.nodes: dict[str, dict] = {}       # node -> {hello, last_seen_ns, seq}
         self.headsets: dict[str, tuple[int, np.ndarray]] = {}
         self.skeletons: dict[str, Skeletons] = {}
-        self.refused: Counter = Counter()      # kind of problem -> count
         self.states_sent = 0
         self.last_state: SessionState | None = None
         # per state, how long after its tick it was sent: the hub's own added latency
@@ -85,8 +107,14 @@ class Hub:
         self._stop.set()
 
     def close(self) -> None:
+        for sock, monitor in zip((self._in, self._out), self._monitors):
+            sock.disable_monitor()
+            monitor.close()
         self._in.close()
         self._out.close()
+        if self._auth is not None:
+            self._auth.stop()
+        self._context.term()
         if self.recorder is not None:
             self.recorder.close()
 
@@ -95,10 +123,13 @@ class Hub:
         self.recorder_flushed_ns = _now_ns()
         poller = self._zmq.Poller()
         poller.register(self._in, self._zmq.POLLIN)
+        for monitor in self._monitors:
+            poller.register(monitor, self._zmq.POLLIN)
         next_state = _now_ns() + self.period_ns
         while not self._stop.is_set():
             wait_ms = max(0, (next_state - _now_ns()) // 1_000_000)
             if poller.poll(min(wait_ms, 50)):
+                self._read_monitors()
                 while True:
                     try:
                         data = self._in.recv(self._zmq.NOBLOCK)
@@ -116,6 +147,16 @@ class Hub:
                 next_state += self.period_ns
                 if next_state < _now_ns():  # fell behind (a stall): skip, never burst
                     next_state = _now_ns() + self.period_ns
+
+    def _read_monitors(self) -> None:
+        from zmq.utils.monitor import recv_monitor_message
+
+        for monitor in self._monitors:
+            while monitor.poll(0):
+                event = recv_monitor_message(monitor)
+                self._refuse("unauthenticated", f"a handshake failed (event {event['event']}, "
+                                                f"{event['endpoint'].decode(errors='replace')}): no key, or another "
+                                                "session's")
 
     def receive(self, data: bytes, received_ns: int) -> None:
         """One inbound message; anything wrong is counted and logged once per kind, never raised."""
@@ -192,17 +233,25 @@ class NodeClient:
     latest state."""
 
     def __init__(self, node: str, hub_inbound: str, hub_outbound: str, *, has_headset: bool = True,
-                 sensor: str = "", software: str = ""):
+                 sensor: str = "", software: str = "", keys=None):
         import zmq
 
         self._zmq = zmq
         context = zmq.Context.instance()
         self._out = context.socket(zmq.PUB)
         self._out.setsockopt(zmq.LINGER, 0)
-        self._out.connect(hub_inbound)
         self._in = context.socket(zmq.SUB)
         self._in.setsockopt(zmq.SUBSCRIBE, b"")
         self._in.setsockopt(zmq.LINGER, 0)
+        if keys is not None:  # CurveZMQ with the session's node key (docs/protocol.md)
+            from .security import node_keys
+
+            public, secret, hub_public = node_keys(keys)
+            for sock in (self._out, self._in):
+                sock.curve_publickey = public
+                sock.curve_secretkey = secret
+                sock.curve_serverkey = hub_public
+        self._out.connect(hub_inbound)
         self._in.connect(hub_outbound)
         self.node = node
         self.clock = ClockSync()
