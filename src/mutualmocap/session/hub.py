@@ -28,6 +28,7 @@ import numpy as np
 
 from .clock import ClockSync
 from .fusion import Observation, SessionFusion
+from .recorder import INBOUND, OUTBOUND
 from .protocol import (ClockPing, ClockPong, HeadsetPose, Heartbeat, Hello, ObservedPerson, PersonState,
                        ProtocolError, SessionState, Skeletons, decode, encode)
 
@@ -50,7 +51,7 @@ class Hub:
                  rate_hz: float = 60.0, fresh_ns: int = 200_000_000, record=None, keys=None):
         import zmq
 
-        from .recorder import SessionRecorder
+        from .recorder import MAX_RECORD_BYTES, SessionRecorder
 
         if not (isinstance(rate_hz, (int, float)) and 0 < rate_hz <= 1000):
             raise ValueError(f"rate_hz: expected (0, 1000] states per second, got {rate_hz!r}")
@@ -60,6 +61,9 @@ class Hub:
         self._in = self._context.socket(zmq.SUB)
         self._in.setsockopt(zmq.SUBSCRIBE, b"")
         self._in.setsockopt(zmq.LINGER, 0)
+        # ZeroMQ drops (and disconnects) a peer sending more than this at once, so no message can
+        # exhaust the hub's memory; decode refuses anything over MAX_MESSAGE_BYTES anyway
+        self._in.setsockopt(zmq.MAXMSGSIZE, MAX_RECORD_BYTES)
         self._out = self._context.socket(zmq.PUB)
         self._out.setsockopt(zmq.LINGER, 0)
         self._auth = None
@@ -102,6 +106,7 @@ class Hub:
         self._stop = threading.Event()
         # every message in and out, to a session file (docs/protocol.md), when asked
         self.recorder = SessionRecorder(record) if record is not None else None
+        self._recorder_flushed_ns = _now_ns()
 
     def stop(self) -> None:
         self._stop.set()
@@ -120,7 +125,6 @@ class Hub:
 
     def run(self) -> None:
         """Receives and publishes until :meth:`stop` (call it from another thread)."""
-        self.recorder_flushed_ns = _now_ns()
         poller = self._zmq.Poller()
         poller.register(self._in, self._zmq.POLLIN)
         for monitor in self._monitors:
@@ -136,9 +140,9 @@ class Hub:
                     except self._zmq.Again:
                         break
                     self.receive(data, _now_ns())
-            if self.recorder is not None and _now_ns() - self.recorder_flushed_ns >= 1_000_000_000:
+            if self.recorder is not None and _now_ns() - self._recorder_flushed_ns >= 1_000_000_000:
                 self.recorder.flush()  # at least each second, even when nothing arrives
-                self.recorder_flushed_ns = _now_ns()
+                self._recorder_flushed_ns = _now_ns()
             if _now_ns() >= next_state:
                 self.last_state = self.state(next_state)
                 self._send(self.last_state)
@@ -161,7 +165,7 @@ class Hub:
     def receive(self, data: bytes, received_ns: int) -> None:
         """One inbound message; anything wrong is counted and logged once per kind, never raised."""
         if self.recorder is not None:
-            self.recorder.write(received_ns, 0, data[:1 << 20])
+            self.recorder.write(received_ns, INBOUND, data)
         try:
             message = decode(data)
         except ProtocolError as error:
@@ -211,7 +215,7 @@ class Hub:
     def _send(self, message) -> None:
         data = encode(message)
         if self.recorder is not None:
-            self.recorder.write(_now_ns(), 1, data)
+            self.recorder.write(_now_ns(), OUTBOUND, data)
         try:
             self._out.send(data, self._zmq.NOBLOCK)
         except self._zmq.Again:  # no subscriber keeps up: the state is dropped, never queued
