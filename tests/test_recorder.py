@@ -94,3 +94,28 @@ def test_replay_summarises_a_session(tmp_path):
     assert result.returncode == 2 and "session: expected a session file" in result.stderr
     result = run_cli("hub", "--record", str(path), "--seconds", "1")
     assert result.returncode == 2 and "--record: expected a new file" in result.stderr
+
+
+def test_replay_writes_a_bvh_per_person(tmp_path):
+    import numpy as np
+
+    from mutualmocap.session.protocol import PersonState, SessionState
+    from mutualmocap.synth.bvh import load_bvh
+
+    path = tmp_path / "s.session"
+    rng = np.random.default_rng(0)
+    body = rng.normal(size=(15, 3)) * 0.3 + [0.0, 1.0, 2.0]
+    with SessionRecorder(path) as recorder:
+        for k in range(10):
+            people = [PersonState(1, "headset1", body + [0.01 * k, 0, 0], np.ones(15), np.ones(15, bool))]
+            if k < 6:
+                people.append(PersonState(2, "", body + [1.0, 0, 0], np.ones(15), np.ones(15, bool)))
+            recorder.write(k * 20_000_000, OUTBOUND,
+                           encode(SessionState("hub", k + 1, 0, state_t_ns=k * 20_000_000, people=tuple(people))))
+    result = run_cli("replay", str(path), "--bvh", str(tmp_path / "bvh"))
+    assert result.returncode == 0, result.stderr
+    files = sorted(p.name for p in (tmp_path / "bvh").iterdir())
+    assert files == ["person1_headset1.bvh", "person2_no-headset.bvh"]
+    one = load_bvh(tmp_path / "bvh" / "person1_headset1.bvh", unit_m=0.01)
+    assert one.frame_count == 10 and abs(one.frame_rate_hz - 50.0) < 1e-6
+    assert load_bvh(tmp_path / "bvh" / "person2_no-headset.bvh", unit_m=0.01).frame_count == 6

@@ -217,6 +217,8 @@ def _parser() -> argparse.ArgumentParser:
     replay.add_argument("session", type=Path, help="a session file")
     replay.add_argument("--hub", help="tcp://HOST:PORT of a hub to send the nodes' messages to")
     replay.add_argument("--speed", type=float, default=1.0, help="pace factor for --hub (default: %(default)s)")
+    replay.add_argument("--bvh", type=Path, help="also write one BVH file per person of the hub's states into this "
+                        "folder (docs/bvh.md)")
     replay.set_defaults(run=_replay)
 
     node = commands.add_parser(
@@ -547,6 +549,7 @@ def _replay(args) -> int:
         time.sleep(0.3)  # PUB/SUB: let the link come up before the first message
     kinds: Counter = Counter()
     first = last = None
+    states = []  # (state_t_ns, {person: (user, joints)}) for --bvh
     start = time.monotonic_ns()
     try:
         for t_ns, direction, data in read_session(args.session):
@@ -555,6 +558,8 @@ def _replay(args) -> int:
             try:
                 message = decode(data)
                 kinds[(message.node, type(message).__name__, "in" if direction == INBOUND else "out")] += 1
+                if args.bvh is not None and type(message).__name__ == "SessionState":
+                    states.append((message.state_t_ns, {p.person: (p.user, p.joints) for p in message.people}))
             except ProtocolError:
                 kinds[("?", "malformed", "in" if direction == INBOUND else "out")] += 1
             if client is not None and direction == INBOUND:
@@ -570,7 +575,33 @@ def _replay(args) -> int:
     print(f"{args.session}: {total} messages over {length:.1f} s" + (f", the nodes' sent to {args.hub}" if client else ""))
     for (node, kind, direction), count in sorted(kinds.items()):
         print(f"  {direction:3s} {node:16s} {kind:14s} {count}")
+    if args.bvh is not None:
+        for path in _states_to_bvh(states, args.bvh):
+            print(f"wrote {path}")
     return 0
+
+
+def _states_to_bvh(states: list, folder: Path) -> list[Path]:
+    """One BVH per person of the states, from their first state to their last, a state that
+    misses them holding their last pose; the rate is the states' median rate."""
+    from .io.bvh_writer import write_bvh
+
+    if len(states) < 2:
+        raise ValueError(f"--bvh: expected a session with at least two states, this one has {len(states)}")
+    folder.mkdir(parents=True, exist_ok=True)
+    rate = 1e9 / float(np.median(np.diff([t for t, _ in states])))
+    people = sorted({pid for _, present in states for pid in present})
+    written = []
+    for pid in people:
+        seen = [k for k, (_, present) in enumerate(states) if pid in present]
+        frames, user, held = [], "", None
+        for _, present in states[seen[0]:seen[-1] + 1]:
+            if pid in present:
+                user, held = present[pid]
+            frames.append(held)
+        name = f"person{pid}_{user or 'no-headset'}.bvh"
+        written.append(write_bvh(folder / name, np.stack(frames), rate))
+    return written
 
 
 def _node(args) -> int:
