@@ -196,6 +196,8 @@ def _parser() -> argparse.ArgumentParser:
     hub.add_argument("--rate", type=float, default=60.0, help="state messages per second (default: %(default)s)")
     hub.add_argument("--seconds", type=float, help="stop after this long (default: until Ctrl-C)")
     hub.add_argument("--record", type=Path, help="write every message in and out to this session file (not overwritten)")
+    hub.add_argument("--vmc", type=int, metavar="PORT", help="also send every person as VMC over OSC/UDP to "
+                     "127.0.0.1: person k of each state to PORT+k (VSeeFace, EVMC4U; VMC's port is 39539)")
     hub.add_argument("--keys", type=Path, help="session keys folder (`mutualmocap keys`): CurveZMQ encryption, and "
                      "only nodes with the key get in; required to listen beyond loopback")
     hub.set_defaults(run=_hub)
@@ -486,8 +488,16 @@ def _hub(args) -> int:
         raise ValueError(f"--seconds: expected a positive duration, got {args.seconds}")
     if args.record is not None and args.record.exists():
         raise FileExistsError(f"--record: expected a new file, {args.record} exists (it is never overwritten)")
+    sinks = []
+    if args.vmc is not None:
+        from .session.vmc import VmcSink
+
+        try:
+            sinks.append(VmcSink("127.0.0.1", args.vmc))
+        except ValueError as error:
+            raise ValueError(_flag_names(str(error), {"base_port": "--vmc"})) from None
     try:
-        hub = Hub(inbound, outbound, rate_hz=args.rate, record=args.record, keys=args.keys)
+        hub = Hub(inbound, outbound, rate_hz=args.rate, record=args.record, keys=args.keys, sinks=sinks)
     except Exception as error:  # zmq.ZMQError: the port is taken
         if type(error).__name__ == "ZMQError":
             raise OSError(f"--port: could not listen on {inbound} and {outbound}: {error}") from None
@@ -511,6 +521,8 @@ def _hub(args) -> int:
         hub.stop()
         thread.join(timeout=5)
         hub.close()
+        for sink in sinks:
+            sink.close()
     late = (f"sent {hub.lateness_ms(50):.2f} ms after the tick (p50), {hub.lateness_ms(99):.2f} ms (p99)"
             if hub.lateness_ns else "no state sent")
     print(f"hub: stopped after {time.monotonic() - start:.1f} s, {hub.states_sent} states {late}, nodes: "

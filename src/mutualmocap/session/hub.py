@@ -48,7 +48,7 @@ class Hub:
     fresh_ns: observations older than this (hub clock) are not fused."""
 
     def __init__(self, inbound: str = "tcp://127.0.0.1:*", outbound: str = "tcp://127.0.0.1:*", *,
-                 rate_hz: float = 60.0, fresh_ns: int = 200_000_000, record=None, keys=None):
+                 rate_hz: float = 60.0, fresh_ns: int = 200_000_000, record=None, keys=None, sinks=()):
         import zmq
 
         from .recorder import MAX_RECORD_BYTES, SessionRecorder
@@ -107,6 +107,8 @@ class Hub:
         # every message in and out, to a session file (docs/protocol.md), when asked
         self.recorder = SessionRecorder(record) if record is not None else None
         self._recorder_flushed_ns = _now_ns()
+        # outputs that take every state (``send(state)``), e.g. the VMC sink (:mod:`.vmc`)
+        self.sinks = list(sinks)
 
     def stop(self) -> None:
         self._stop.set()
@@ -147,6 +149,8 @@ class Hub:
                 self.last_state = self.state(next_state)
                 self._send(self.last_state)
                 self.lateness_ns.append(_now_ns() - next_state)
+                for sink in self.sinks:
+                    sink.send(self.last_state)
                 self.states_sent += 1
                 next_state += self.period_ns
                 if next_state < _now_ns():  # fell behind (a stall): skip, never burst
