@@ -217,3 +217,56 @@ def test_keys_from_the_command_line(tmp_path):
     assert result.returncode == 2 and "needs the session's keys" in result.stderr
     result = run_cli("hub", "--keys", str(tmp_path / "missing"), "--seconds", "1")
     assert result.returncode == 2 and "--keys: expected a folder of session keys" in result.stderr
+
+
+def test_a_node_with_a_skewed_clock_is_fused_on_the_hubs_time(hub):
+    # the node's clock is 50 ms behind the hub's: its ping/pong estimate finds that, and its
+    # skeletons, stamped on the hub's clock, are fused rather than refused as late
+    for skew_ns in (-50_000_000, 50_000_000):
+        hub.refused.clear()
+        user = f"headset{'a' if skew_ns < 0 else 'b'}"
+        node = NodeClient(user, hub.inbound_endpoint, hub.outbound_endpoint, clock_ns=lambda: time.monotonic_ns() + skew_ns)
+        pose = hmd_at(0.0, 0.0, 0.0)
+        try:
+            def step():
+                node.hello()
+                node.ping()
+                node.poll(5)
+            assert until(lambda: node.clock.samples >= 20, step=step)
+            # within half the quickest round trip (the pong may wait in the queue), and 5 ms
+            error = abs(node.clock.offset_ns + skew_ns)
+            assert error <= node.clock.delay_ns / 2 + 100_000 and error < 5_000_000, (error, node.clock.delay_ns)
+            node.send_pose(pose, node._clock_ns())
+            node.send_skeletons([Person(1, body_of(hmd_at(0.0, 2.0, math.pi)))], node._clock_ns())
+            assert until(lambda: user in hub.skeletons)
+            assert hub.refused["late"] == 0
+        finally:
+            node.close()
+
+
+def test_late_skeletons_are_counted_not_fused(hub):
+    node = NodeClient("headset9", hub.inbound_endpoint, hub.outbound_endpoint)
+    try:
+        old = time.monotonic_ns() - 2_000_000_000
+        assert until(lambda: hub.refused["late"] > 0,
+                     step=lambda: node.send_skeletons([Person(1, body_of(hmd_at(0, 2, 0)))], old))
+        assert "headset9" not in hub.skeletons
+    finally:
+        node.close()
+
+
+def test_a_subscriber_that_never_reads_does_not_slow_the_hub(hub):
+    import zmq
+
+    lazy = zmq.Context.instance().socket(zmq.SUB)
+    lazy.setsockopt(zmq.RCVHWM, 5)
+    lazy.setsockopt(zmq.SUBSCRIBE, b"")
+    lazy.connect(hub.outbound_endpoint)
+    try:
+        time.sleep(0.3)
+        before, start = hub.states_sent, time.monotonic()
+        time.sleep(2.0)
+        rate = (hub.states_sent - before) / (time.monotonic() - start)
+        assert rate > 80, rate  # the fixture's hub runs at 100 states/s
+    finally:
+        lazy.close()

@@ -191,7 +191,11 @@ class Hub:
         elif isinstance(message, HeadsetPose):
             self.headsets[message.node] = (message.pose_t_ns, message.world_from_hmd)
         elif isinstance(message, Skeletons):
-            self.skeletons[message.node] = message
+            if received_ns - message.capture_t_ns > self.fresh_ns:
+                # too old to fuse (a stalled node, or its clock not yet synchronised)
+                self._refuse("late", f"{message.node} captured {(received_ns - message.capture_t_ns) / 1e6:.0f} ms ago")
+            else:
+                self.skeletons[message.node] = message
         elif not isinstance(message, Heartbeat):
             self._refuse("unexpected kind", f"{message.node} sent a {type(message).__name__}")
 
@@ -241,7 +245,8 @@ class NodeClient:
     latest state."""
 
     def __init__(self, node: str, hub_inbound: str, hub_outbound: str, *, has_headset: bool = True,
-                 sensor: str = "", software: str = "", keys=None):
+                 sensor: str = "", software: str = "", keys=None, clock_ns=None):
+        """clock_ns: the node's clock (default: this machine's monotonic clock), ns."""
         import zmq
 
         self._zmq = zmq
@@ -262,6 +267,7 @@ class NodeClient:
         self._out.connect(hub_inbound)
         self._in.connect(hub_outbound)
         self.node = node
+        self._clock_ns = _now_ns if clock_ns is None else clock_ns
         self.clock = ClockSync()
         self.state: SessionState | None = None
         self._seq = 0
@@ -276,7 +282,7 @@ class NodeClient:
 
     def _next(self) -> tuple[int, int]:
         self._seq += 1
-        return self._seq, _now_ns()
+        return self._seq, self._clock_ns()
 
     def _hub_time(self, node_t_ns: int) -> int:
         return self.clock.to_hub(node_t_ns) if self.clock.samples else int(node_t_ns)
@@ -313,7 +319,7 @@ class NodeClient:
                 data = self._in.recv(self._zmq.NOBLOCK)
             except self._zmq.Again:
                 return count
-            received = _now_ns()
+            received = self._clock_ns()
             count += 1
             try:
                 message = decode(data)
