@@ -270,3 +270,37 @@ def test_a_subscriber_that_never_reads_does_not_slow_the_hub(hub):
         assert rate > 80, rate  # the fixture's hub runs at 100 states/s
     finally:
         lazy.close()
+
+
+def test_a_node_killed_mid_stream_comes_back(tmp_path):
+    # a node process killed with SIGKILL while it streams, then started again on the same
+    # recording: the hub keeps publishing throughout and takes the new process's messages
+    import signal
+    import subprocess
+    import sys
+
+    synth = run_cli("synth", "face-to-face", "--out", str(tmp_path), "--seconds", "3", "--rate", "15")
+    assert synth.returncode == 0, synth.stderr
+    port = free_port_pair()
+    hub = Hub(f"tcp://127.0.0.1:{port}", f"tcp://127.0.0.1:{port + 1}", rate_hz=50.0)
+    thread = threading.Thread(target=hub.run, daemon=True)
+    thread.start()
+    command = [sys.executable, "-m", "mutualmocap.cli", "node", str(tmp_path / "headset1.mcap"), "--hub",
+               f"tcp://127.0.0.1:{port}", "--realtime"]
+    try:
+        first = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        assert until(lambda: hub.nodes.get("headset1", {}).get("seq", -1) > 20, seconds=20)
+        first.send_signal(signal.SIGKILL)
+        first.wait(timeout=10)
+        seq_before = hub.nodes["headset1"]["seq"]
+        sent = hub.states_sent
+        second = subprocess.run(command, capture_output=True, text=True, timeout=60)
+        assert second.returncode == 0, second.stderr
+        assert "46 frames" in second.stdout
+        assert hub.states_sent > sent + 50
+        assert hub.nodes["headset1"]["seq"] > 20 and hub.nodes["headset1"]["seq"] != seq_before
+        assert hub.refused["malformed"] == 0
+    finally:
+        hub.stop()
+        thread.join(timeout=5)
+        hub.close()
