@@ -7,6 +7,9 @@ across a circle) every 1/HZ s, and pings once a second. One subscriber reads eve
 - ``p50_ms``, ``p99_ms``: the hub's added latency per state, from the state's scheduled time
   (``state_t_ns``, the hub's clock; the same monotonic clock as ours on one machine) to its
   arrival here: fusing and sending, not the wait for the next tick.
+- ``capture_to_state_p50_ms``, ``_p99_ms``: from the freshest skeletons a state can hold (the
+  last round sent before its tick, stamped as captured when sent) to the state's arrival here:
+  the end-to-end latency on loopback, the wait for the tick included.
 - ``hub_p50_ms``, ``hub_p99_ms``: the same measured inside the hub, from the tick to the send:
   the hub's own part, without the transport and this process.
 - ``states``, ``states_lost``: states received, and ticks of the hub's clock with no state
@@ -66,12 +69,14 @@ def main() -> int:
         for node in nodes:
             node.hello()
         latencies, ticks, people, rss = [], [], [], {}
+        sends, end_to_end = [], []  # when each round of skeletons went out; capture -> state
         start = time.monotonic_ns()
         period = int(1e9 / args.rate)
         next_send = start
         last_ping = 0
         while (now := time.monotonic_ns()) - start < args.seconds * 1e9:
             if now >= next_send:
+                sends.append(now)
                 for k, node in enumerate(nodes):
                     node.send_pose(poses[k], now)
                     seen = (k + 1) % args.nodes
@@ -99,6 +104,10 @@ def main() -> int:
                     if arrived - start > 1e9:
                         latencies.append((arrived - message.state_t_ns) / 1e6)
                         people.append(len(message.people))
+                        # the freshest capture this state can hold: the last round sent before its tick
+                        k = np.searchsorted(sends, message.state_t_ns, side="right") - 1
+                        if k >= 0:
+                            end_to_end.append((arrived - sends[k]) / 1e6)
         rss["end"] = _rss_mb(hub.pid)
         for node in nodes:
             node.close()
@@ -117,6 +126,8 @@ def main() -> int:
               "states_lost": lost,
               "p50_ms": round(float(np.percentile(latencies, 50)), 3) if latencies else None,
               "p99_ms": round(float(np.percentile(latencies, 99)), 3) if latencies else None,
+              "capture_to_state_p50_ms": round(float(np.percentile(end_to_end, 50)), 3) if end_to_end else None,
+              "capture_to_state_p99_ms": round(float(np.percentile(end_to_end, 99)), 3) if end_to_end else None,
               "hub_p50_ms": float(inside.group(1)) if inside else None,
               "hub_p99_ms": float(inside.group(2)) if inside else None,
               "people_min": min(people) if people else None,
