@@ -29,7 +29,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import socket
 import subprocess
 import sys
 import time
@@ -37,7 +36,7 @@ import time
 import numpy as np
 
 from mutualmocap.session.fusion import _standing_body, head_from_headset
-from mutualmocap.session.hub import NodeClient
+from mutualmocap.session.hub import NodeClient, free_port_pair
 from mutualmocap.session.protocol import ProtocolError, SessionState, decode
 
 
@@ -52,7 +51,7 @@ def main() -> int:
         parser.error("--nodes in [1, 64], --rate in (0, 240], --seconds in (0, 3600]")
     import zmq
 
-    port = _free_port_pair()
+    port = free_port_pair()
     hub = subprocess.Popen([sys.executable, "-m", "mutualmocap.cli", "hub", "--port", str(port), "--rate",
                             str(args.rate), "--seconds", str(args.seconds + 3)],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -168,19 +167,6 @@ def _rss_mb(pid: int) -> float | None:
     except OSError:
         return None
     return None
-
-
-def _free_port_pair() -> int:
-    for _ in range(50):
-        with socket.socket() as a, socket.socket() as b:
-            a.bind(("127.0.0.1", 0))
-            port = a.getsockname()[1]
-            try:
-                b.bind(("127.0.0.1", port + 1))
-            except OSError:
-                continue
-            return port
-    raise RuntimeError("no free pair of ports")
 
 
 if __name__ == "__main__":

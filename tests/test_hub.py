@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from mutualmocap.session.fusion import _standing_body, head_from_headset
-from mutualmocap.session.hub import Hub, NodeClient
+from mutualmocap.session.hub import Hub, NodeClient, free_port_pair
 from mutualmocap.session.protocol import Heartbeat, encode
 
 
@@ -121,21 +121,6 @@ def run_cli(*args, **kwargs):
     import sys
 
     return subprocess.run([sys.executable, "-m", "mutualmocap.cli", *args], capture_output=True, text=True, **kwargs)
-
-
-def free_port_pair() -> int:
-    import socket
-
-    for _ in range(50):
-        with socket.socket() as a, socket.socket() as b:
-            a.bind(("127.0.0.1", 0))
-            port = a.getsockname()[1]
-            try:
-                b.bind(("127.0.0.1", port + 1))
-            except OSError:
-                continue
-            return port
-    raise RuntimeError("no free pair of ports")
 
 
 def test_hub_and_two_nodes_from_the_command_line(tmp_path):

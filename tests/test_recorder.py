@@ -40,23 +40,8 @@ def test_records_read_back_and_a_torn_one_ends_the_file(tmp_path):
         SessionRecorder(tmp_path / "t").write(0, 5, b"")
 
 
-def free_port_pair() -> int:
-    import socket
-
-    for _ in range(50):
-        with socket.socket() as a, socket.socket() as b:
-            a.bind(("127.0.0.1", 0))
-            port = a.getsockname()[1]
-            try:
-                b.bind(("127.0.0.1", port + 1))
-            except OSError:
-                continue
-            return port
-    raise RuntimeError("no free pair of ports")
-
-
 def test_a_hub_killed_mid_recording_keeps_what_it_flushed(tmp_path):
-    from mutualmocap.session.hub import NodeClient
+    from mutualmocap.session.hub import NodeClient, free_port_pair
 
     path = tmp_path / "killed.session"
     port = free_port_pair()

@@ -189,9 +189,10 @@ def _parser() -> argparse.ArgumentParser:
         "hub", help="run the session hub (docs/protocol.md)",
         description="Runs the session hub: nodes publish to tcp://HOST:PORT, the hub publishes pongs and "
         "the fused state of everyone to tcp://HOST:PORT+1 at --rate. Prints a status line each second "
-        "and a summary at the end (Ctrl-C or --seconds). Loopback only for now: CurveZMQ security, "
-        "which listening beyond it needs, is not built yet.")
-    hub.add_argument("--host", default="127.0.0.1", help="address to listen on (default: %(default)s; loopback only)")
+        "and a summary at the end (Ctrl-C or --seconds). Beyond loopback it listens only with --keys "
+        "(CurveZMQ encryption and authentication).")
+    hub.add_argument("--host", default="127.0.0.1", help="address to listen on (default: %(default)s; beyond "
+                     "loopback only with --keys)")
     hub.add_argument("--port", type=int, default=5555, help="inbound port; the state goes out on PORT+1 (default: %(default)s)")
     hub.add_argument("--rate", type=float, default=60.0, help="state messages per second (default: %(default)s)")
     hub.add_argument("--seconds", type=float, help="stop after this long (default: until Ctrl-C)")

@@ -27,6 +27,7 @@ __all__ = [
     "rotation_z",
     "rotation_from_euler",
     "euler_from_rotation",
+    "rotation_between",
     "rigid",
     "invert_rigid",
     "validate_rigid",
@@ -98,6 +99,29 @@ def euler_from_rotation(rotation: np.ndarray) -> tuple[float, float, float]:
         pitch = math.atan2(r[2, 1], r[1, 1])
         roll = 0.0
     return pitch, yaw, roll
+
+
+def rotation_between(u, v) -> np.ndarray:
+    """The rotation (3, 3) taking unit vector ``u`` onto unit vector ``v`` by the smallest angle
+    (for opposite vectors, a half turn about an axis perpendicular to ``u``).
+
+    >>> np.round(rotation_between([1.0, 0.0, 0.0], [0.0, 1.0, 0.0]) @ [1.0, 0.0, 0.0], 6) + 0.0
+    array([0., 1., 0.])
+    """
+    u = np.asarray(u, dtype=np.float64)
+    v = np.asarray(v, dtype=np.float64)
+    axis = np.cross(u, v)
+    sine, cosine = float(np.linalg.norm(axis)), float(np.dot(u, v))
+    if sine < 1e-12:
+        if cosine > 0:
+            return np.eye(3)
+        helper = np.array([1.0, 0.0, 0.0]) if abs(u[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        axis = np.cross(u, helper)
+        axis /= np.linalg.norm(axis)
+        return 2.0 * np.outer(axis, axis) - np.eye(3)  # a half turn about a perpendicular axis
+    k = axis / sine
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + sine * K + (1.0 - cosine) * (K @ K)
 
 
 def rigid(rotation: np.ndarray, translation) -> np.ndarray:

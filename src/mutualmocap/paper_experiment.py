@@ -43,7 +43,7 @@ from .skeleton import JOINTS
 from .tracking.evaluation import average_precision
 
 __all__ = ["PAPER_JOINTS", "THRESHOLD_PX_AT_320", "EXTENSIONS", "TARGETS", "run_paper_experiment",
-           "over_threshold_reduction", "check_targets"]
+           "check_targets"]
 
 PAPER_JOINTS = ("head", "left_hand", "right_hand", "left_foot", "right_foot")
 THRESHOLD_PX_AT_320 = 17.0
@@ -429,16 +429,6 @@ def _joint_mean_mm(cell: dict) -> float | None:
 
 def _ratio(a, b):
     return round(a / b, 4) if a is not None and b else None
-
-
-def over_threshold_reduction(results: dict, axis: str, amplitude: str, joint: str, condition: str) -> float | None:
-    """How much ``condition`` cuts the frames over the threshold against ``naive`` (a share; None
-    when naive has none)."""
-    cell = results["axes"][axis][amplitude]
-    naive = cell["naive"][joint]["frames_over_threshold"]
-    if naive == 0:
-        return None
-    return 1.0 - cell[condition][joint]["frames_over_threshold"] / naive
 
 
 def _pixels(K, points_in_camera: np.ndarray) -> np.ndarray:

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..geometry import rotation_between
 from ..skeleton import BONES, JOINTS
 from .atomic import atomic_file
 
@@ -63,22 +64,6 @@ def _tree() -> list[tuple[str, str]]:
 
 def _rest(parent: str, child: str) -> np.ndarray:
     return np.asarray(REST_DIRECTIONS[(parent, child)], np.float64)
-
-
-def _shortest_arc(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """The rotation (3, 3) taking unit vector u onto unit vector v by the smallest angle."""
-    axis = np.cross(u, v)
-    sine, cosine = float(np.linalg.norm(axis)), float(np.dot(u, v))
-    if sine < 1e-12:
-        if cosine > 0:
-            return np.eye(3)
-        helper = np.array([1.0, 0.0, 0.0]) if abs(u[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        axis = np.cross(u, helper)
-        axis /= np.linalg.norm(axis)
-        return 2.0 * np.outer(axis, axis) - np.eye(3)  # a half turn about a perpendicular axis
-    k = axis / sine
-    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + sine * K + (1.0 - cosine) * (K @ K)
 
 
 def _zxy_degrees(R: np.ndarray) -> tuple[float, float, float]:
@@ -149,7 +134,7 @@ def write_bvh(path, joints_in_world, frame_rate_hz: float) -> Path:
             direction = frame[index[child]] - frame[index[parent]]
             norm = float(np.linalg.norm(direction))
             target = direction / norm if norm > 1e-9 else _rest(parent, child)
-            bone_global = _shortest_arc(_rest(parent, child), target)
+            bone_global = rotation_between(_rest(parent, child), target)
             values.extend(_zxy_degrees(turned[parent].T @ bone_global))
             turned[child] = bone_global
         lines.append(" ".join(f"{v:.6f}" for v in values))

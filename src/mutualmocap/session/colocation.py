@@ -18,12 +18,9 @@ import math
 
 import numpy as np
 
+from ..geometry import rotation_y
+
 __all__ = ["fit_yaw_translation", "colocate"]
-
-
-def _yaw(angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def fit_yaw_translation(points_local, points_session) -> np.ndarray:
@@ -41,7 +38,7 @@ def fit_yaw_translation(points_local, points_session) -> np.ndarray:
     cosine = float(np.sum(pc[:, 0] * qc[:, 0] + pc[:, 2] * qc[:, 2]))
     if math.hypot(sine, cosine) < 1e-9:
         raise ValueError("points: expected some horizontal spread to fix the heading, got none")
-    rotation = _yaw(math.atan2(sine, cosine))
+    rotation = rotation_y(math.atan2(sine, cosine))
     out = np.eye(4)
     out[:3, :3] = rotation
     out[:3, 3] = q_mean - rotation @ p_mean

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..geometry import invert_rigid
 from ..skeleton import JOINTS
-from .fusion import Observation, SessionFusion, associate
+from .fusion import Observation, SessionFusion
 
 __all__ = ["evaluate_fusion", "evaluate_colocation"]
 
@@ -75,8 +75,7 @@ def evaluate_fusion(scenario: str = "group", *, seed: int = 0, seconds: float = 
                                                 p.confidence, p.supported))
                 true_person.append(min(truth, key=lambda pid: np.linalg.norm(truth[pid][TORSO] - p.joints_in_world[TORSO])))
         people = fusion.update(int(streams[0][2][k][0].timestamp_ns), observations, headsets)
-        # association, as the fusion decided it (deterministic: the same call)
-        owners = associate(observations, headsets, fusion.gate_m)
+        owners = fusion.last_owners  # the association the fusion used
         for owner, pid in zip(owners, true_person):
             total += 1
             correct += owner == user_of.get(pid, "")

@@ -19,7 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry import rotation_y
 from ..skeleton import JOINTS
+from ..synth.headset import heading_rad
 
 __all__ = ["HEAD_IN_HMD_M", "Observation", "associate", "fuse_joints", "SessionFusion", "FusedPerson"]
 
@@ -124,16 +126,6 @@ def fuse_joints(observations: list[Observation], outlier_m: float = 0.25) -> tup
     return out, kept.max(axis=0), seen
 
 
-def _heading(world_from_hmd: np.ndarray) -> float:
-    forward = world_from_hmd[:3, 2]
-    return math.atan2(forward[0], forward[2])
-
-
-def _yaw(angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
 def _standing_body() -> np.ndarray:
     """A standing person's joints relative to their head, facing +Z (the built-in skeleton's
     first pose of the conversation motion, 1.75 m)."""
@@ -160,6 +152,7 @@ class SessionFusion:
         # person -> their body last seen, relative to the head, in their facing frame (3, 15)
         self._last: dict[int, np.ndarray] = {}
         self._next = 1
+        self.last_owners: list[str] = []
         self._template = None
 
     def _id_for_user(self, user: str) -> int:
@@ -172,6 +165,7 @@ class SessionFusion:
         """The state at ``t_ns`` from the latest observation of each observer's tracks and the
         latest headset poses (``{user: world_from_hmd}``), all on the hub's clock."""
         owners = associate(observations, headsets, self.gate_m)
+        self.last_owners = owners  # for evaluation: who each observation was given to
         groups: dict[int, list[Observation]] = {}
         users_of: dict[int, str] = {}
         for o, user in zip(observations, owners):
@@ -202,8 +196,8 @@ class SessionFusion:
                     joints[HEAD] = head_from_headset(headset)
                     confidence[HEAD] = 1.0
                     seen[HEAD] = True
-                heading = _heading(headset) if headset is not None else self._body_heading(joints)
-                self._last[person] = _yaw(-heading) @ (joints - joints[HEAD]).T
+                heading = float(heading_rad(headset)) if headset is not None else self._body_heading(joints)
+                self._last[person] = rotation_y(-heading) @ (joints - joints[HEAD]).T
             elif headset is not None:
                 joints, confidence, seen = self._fallback(person, headset)
             else:
@@ -229,14 +223,14 @@ class SessionFusion:
 
     def _fallback(self, person: int, headset: np.ndarray):
         head = head_from_headset(headset)
-        heading = _heading(headset)
+        heading = float(heading_rad(headset))
         last = self._last.get(person)
         if last is not None:
-            body = (_yaw(heading) @ last).T
+            body = (rotation_y(heading) @ last).T
         else:
             if self._template is None:
                 self._template = _standing_body()
-            body = (_yaw(heading) @ self._template.T).T
+            body = (rotation_y(heading) @ self._template.T).T
         joints = head + body
         confidence = np.zeros(len(JOINTS))
         confidence[HEAD] = 1.0

@@ -32,7 +32,7 @@ from .recorder import INBOUND, OUTBOUND
 from .protocol import (ClockPing, ClockPong, HeadsetPose, Heartbeat, Hello, ObservedPerson, PersonState,
                        ProtocolError, SessionState, Skeletons, decode, encode)
 
-__all__ = ["Hub", "NodeClient"]
+__all__ = ["Hub", "NodeClient", "free_port_pair"]
 
 log = logging.getLogger("mutualmocap.hub")
 HUB_ID = "hub"
@@ -40,6 +40,23 @@ HUB_ID = "hub"
 
 def _now_ns() -> int:
     return time.monotonic_ns()
+
+
+def free_port_pair(host: str = "127.0.0.1") -> int:
+    """A port P on ``host`` with P and P + 1 both free now (``mutualmocap hub --port`` takes
+    two): for tests and benchmarks; another program may still take them before the hub does."""
+    import socket
+
+    for _ in range(50):
+        with socket.socket() as a, socket.socket() as b:
+            a.bind((host, 0))
+            port = a.getsockname()[1]
+            try:
+                b.bind((host, port + 1))
+            except OSError:
+                continue
+            return port
+    raise RuntimeError(f"free_port_pair: found no two consecutive free ports on {host} in 50 tries")
 
 
 class Hub:

@@ -23,6 +23,7 @@ import struct
 
 import numpy as np
 
+from ..geometry import quaternion_from_rotation, rotation_between
 from ..skeleton import JOINTS
 
 __all__ = ["VMC_PORT", "BONES", "bone_rotations", "osc_message", "osc_bundle", "vmc_bundle", "VmcSink"]
@@ -58,12 +59,6 @@ def _frame(left: np.ndarray, up: np.ndarray) -> np.ndarray:
     return np.column_stack([x, y, np.cross(x, y)])
 
 
-def _arc(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    from ..io.bvh_writer import _shortest_arc
-
-    return _shortest_arc(u, v)
-
-
 def bone_rotations(joints: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """{Unity bone: (local position (3,), local rotation (3, 3))} in our axes, from the 15
     joints (metres): each bone starts at a joint (Hips at the hips' middle), and its local
@@ -78,32 +73,9 @@ def bone_rotations(joints: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray
         rest = np.asarray(rest)
         start[bone] = joints[J[a]]
         d = _unit(joints[J[b]] - joints[J[a]], g[parent] @ rest)
-        g[bone] = _arc(g[parent] @ rest, d) @ g[parent]
+        g[bone] = rotation_between(g[parent] @ rest, d) @ g[parent]
         out[bone] = (g[parent].T @ (start[bone] - start[parent]), g[parent].T @ g[bone])
     return out
-
-
-def _quaternion(R: np.ndarray) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of a rotation matrix (w >= 0)."""
-    m = R
-    trace = m[0, 0] + m[1, 1] + m[2, 2]
-    if trace > 0:
-        s = 2.0 * np.sqrt(trace + 1.0)
-        q = ((m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s)
-    else:
-        i = int(np.argmax([m[0, 0], m[1, 1], m[2, 2]]))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(max(1.0 + m[i, i] - m[j, j] - m[k, k], 1e-12))
-        v = [0.0, 0.0, 0.0]
-        v[i] = 0.25 * s
-        v[j] = (m[j, i] + m[i, j]) / s
-        v[k] = (m[k, i] + m[i, k]) / s
-        q = (*v, (m[k, j] - m[j, k]) / s)
-    q = np.array(q, np.float64)
-    q /= np.linalg.norm(q)
-    if q[3] < 0:
-        q = -q
-    return tuple(float(x) for x in q)
 
 
 def _osc_string(text: str) -> bytes:
@@ -137,8 +109,8 @@ def vmc_bundle(joints: np.ndarray, t_s: float) -> bytes:
                 osc_message("/VMC/Ext/Root/Pos", "root", 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)]
     for bone, (position, rotation) in bone_rotations(np.asarray(joints, np.float64)).items():
         p = _MIRROR @ position
-        q = _quaternion(_MIRROR @ rotation @ _MIRROR)
-        messages.append(osc_message("/VMC/Ext/Bone/Pos", bone, *p, *q))
+        w, x, y, z = quaternion_from_rotation(_MIRROR @ rotation @ _MIRROR)
+        messages.append(osc_message("/VMC/Ext/Bone/Pos", bone, *p, x, y, z, w))
     return osc_bundle(messages)
 
 
