@@ -1,4 +1,5 @@
-"""The `mutualmocap` command: demo, correct, sensors; errors name the argument, no half-written files."""
+"""The `mutualmocap` command: help, correct, sensors; errors name the argument, no half-written files
+(the demo: test_demo.py)."""
 
 import json
 import subprocess
@@ -26,19 +27,6 @@ def test_console_script_runs():
                             capture_output=True, text=True, check=True)
     names = [row["name"] for row in json.loads(result.stdout)]
     assert names == list(mm.SENSOR_PROFILES)
-
-
-def test_demo_writes_report_and_correction_beats_naive(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path), "--frames", "3"]) == 0
-    summary = json.loads((tmp_path / "summary.json").read_text())
-    conditions = summary["conditions"]
-    assert (tmp_path / "conditions.png").stat().st_size > 0
-    # Against the true level view, correction must agree far better than the raw tilted image,
-    # and hole filling must add coverage over splatting.
-    assert conditions["transform"]["agreement"] > conditions["naive"]["agreement"] + 0.3
-    assert conditions["transform+fill"]["agreement"] > conditions["transform"]["agreement"]
-    assert conditions["transform+fill"]["coverage"] > conditions["transform"]["coverage"]
-    assert "transform+fill" in capsys.readouterr().out
 
 
 def test_correct_round_trip(tmp_path):

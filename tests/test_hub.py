@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from mutualmocap.session.fusion import _standing_body, head_from_headset
-from mutualmocap.session.hub import Hub, NodeClient, free_port_pair
+from mutualmocap.session.hub import Hub, NodeClient, NodeMessages, free_port_pair
 from mutualmocap.session.protocol import Heartbeat, encode
 
 
@@ -289,3 +289,45 @@ def test_a_node_killed_mid_stream_comes_back(tmp_path):
         hub.stop()
         thread.join(timeout=5)
         hub.close()
+
+
+def test_the_in_process_hub_fuses_and_records_on_its_own_clock(tmp_path):
+    # the demo's mode: no sockets, the caller's clock, the same bytes, checks and recording
+    clock = [0]
+    record = tmp_path / "session.mmsess"
+    hub = Hub(None, None, rate_hz=30.0, record=record, clock_ns=lambda: clock[0])
+    a, b = hmd_at(0.0, -1.0, 0.0), hmd_at(0.0, 1.0, math.pi)
+    senders = {"a": NodeMessages("a", clock_ns=lambda: clock[0]), "b": NodeMessages("b", clock_ns=lambda: clock[0])}
+    for sender in senders.values():
+        hub.receive(sender.hello(), 0)
+    for k in range(5):
+        clock[0] = t = k * 33_333_333
+        hub.receive(senders["a"].pose(a, t), t)
+        hub.receive(senders["b"].pose(b, t), t)
+        hub.receive(senders["a"].skeletons([Person(1, body_of(b))], t), t)  # a sees b
+        hub.receive(senders["b"].skeletons([Person(1, body_of(a))], t), t)
+        state = hub.tick(t)
+        assert state.state_t_ns == t and state.t_ns == t
+    hub.receive(senders["a"].heartbeat(), t)
+    hub.receive(senders["a"].heartbeat()[:5], t)  # garbage is counted, as over ZeroMQ
+    hub.close()
+    assert sorted(p.user for p in state.people) == ["a", "b"]
+    b_state = next(p for p in state.people if p.user == "b")
+    assert np.allclose(b_state.joints[0], head_from_headset(b), atol=1e-6)
+    assert b_state.seen[1:].all()
+    assert hub.states_sent == 5 and dict(hub.refused) == {"malformed": 1}
+    from mutualmocap.session.recorder import read_session
+
+    times = [t for t, _, _ in read_session(record)]
+    assert times == sorted(times) and times[-1] == t  # every record on the hub's own clock
+
+
+def test_the_in_process_hub_refuses_what_needs_sockets(tmp_path):
+    with pytest.raises(ValueError, match="both None"):
+        Hub(None, "tcp://127.0.0.1:*")
+    with pytest.raises(ValueError, match="keys: the in-process mode"):
+        Hub(None, None, keys=tmp_path)
+    hub = Hub(None, None)
+    with pytest.raises(RuntimeError, match="in-process"):
+        hub.run()
+    hub.close()

@@ -38,17 +38,21 @@ def _parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(title="commands", dest="command", metavar="COMMAND")
 
     demo = commands.add_parser(
-        "demo", help="correct a synthetic tilted-headset frame three ways and report (no data needed)",
-        description="Renders a room with a standing person from a headset camera with the paper's "
-        "roll and pitch, corrects it as the paper's three conditions (naive, transform, "
-        "transform+fill), compares each with the true level view, times them, and writes "
-        "pictures and summary.json to --out. It does not track bodies: `mutualmocap run` does, on "
-        "a recording.")
+        "demo", help="the whole system on a synthetic face-to-face session (no data needed, about 30 s)",
+        description="Synthesises two headset users talking across a table (built-in bodies and motion, "
+        "or the real CMU motion and MakeHuman bodies with --mocap and --body-assets), runs both headsets' "
+        "nodes under the paper's three conditions and the hub in this process, and writes to --out: "
+        "report.html (pictures, errors, frame rates), one BVH per user, session.rrd (rerun), "
+        "session.mmsess (mutualmocap replay), summary.json and recordings/. Prints a summary table.")
     demo.add_argument("--out", type=Path, default=Path("mutualmocap-demo"), help="output folder (default: %(default)s)")
-    demo.add_argument("--sensor", default="xtion-pro-live", help="sensor profile (default: %(default)s; see `mutualmocap sensors`)")
-    demo.add_argument("--roll", type=float, default=20.0, help="camera roll in degrees (default: %(default)s)")
-    demo.add_argument("--pitch", type=float, default=10.0, help="camera pitch in degrees (default: %(default)s)")
-    demo.add_argument("--frames", type=int, default=100, help="frames timed per condition (default: %(default)s)")
+    demo.add_argument("--seconds", type=float, default=6.0, help="length of the session, 1 to 60 s (default: %(default)s)")
+    demo.add_argument("--frame-rate", type=float, default=30.0, help="frames per second per headset, 5 to 60 (default: %(default)s)")
+    demo.add_argument("--seed", type=int, default=0, help="draws the people, the room and the noise (default: %(default)s)")
+    demo.add_argument("--mocap", type=Path, help="a folder of CMU BVH clips, e.g. ../shared/data/mocap/cmu (default: built-in motion)")
+    demo.add_argument("--body-assets", type=Path, help="the MakeHuman assets folder, e.g. ../shared/data/bodymodel/makehuman "
+                      "(default: built-in capsule bodies)")
+    demo.add_argument("--head-traces", type=Path, help="real head-orientation traces to shake the headsets with, "
+                      "e.g. ../shared/data/headtraces/multiviewpoint360 (default: the motion's own head)")
     demo.set_defaults(run=_demo)
 
     correct = commands.add_parser(
@@ -223,6 +227,22 @@ def _parser() -> argparse.ArgumentParser:
     replay.add_argument("--bvh", type=Path, help="also write one BVH file per person of the hub's states into this "
                         "folder (docs/bvh.md)")
     replay.set_defaults(run=_replay)
+
+    view = commands.add_parser(
+        "view", help="show a session, a recording or a live hub in rerun, or save it as .rrd",
+        description="Logs SOURCE to rerun (docs/view.md): a session file (`mutualmocap hub --record`: every "
+        "person's fused skeleton and every headset), a recording (.mcap: its camera, raw and corrected depth, "
+        "the people the node tracks and the true skeletons), or a running hub's published state "
+        "(tcp://HOST:PORT+1, until --seconds or Ctrl-C). --save writes an .rrd file (`rerun FILE.rrd` opens it); "
+        "--spawn opens a rerun viewer (it needs a display).")
+    view.add_argument("source", help="a session file, a recording (.mcap) or tcp://HOST:PORT of a hub's outbound")
+    view.add_argument("--save", type=Path, help="the .rrd file to write (not overwritten)")
+    view.add_argument("--spawn", action="store_true", help="open a rerun viewer and stream to it")
+    view.add_argument("--condition", choices=("naive", "transform", "transform+fill"), default="transform+fill",
+                      help="for a recording: the node's correction (default: %(default)s)")
+    view.add_argument("--seconds", type=float, help="for a hub: stop after this long (default: until Ctrl-C)")
+    view.add_argument("--keys", type=Path, help="for a hub that uses keys: the session's keys folder")
+    view.set_defaults(run=_view)
 
     node = commands.add_parser(
         "node", help="run a node on a recording and send what it sees to a hub",
@@ -543,6 +563,7 @@ def _keys(args) -> int:
 def _replay(args) -> int:
     from collections import Counter
 
+    from .io.bvh_writer import write_session_bvh
     from .session.protocol import ProtocolError, decode
     from .session.recorder import INBOUND, read_session
 
@@ -589,32 +610,52 @@ def _replay(args) -> int:
     for (node, kind, direction), count in sorted(kinds.items()):
         print(f"  {direction:3s} {node:16s} {kind:14s} {count}")
     if args.bvh is not None:
-        for path in _states_to_bvh(states, args.bvh):
+        if len(states) < 2:
+            raise ValueError(f"--bvh: expected a session with at least two states, this one has {len(states)}")
+        for path in write_session_bvh(states, args.bvh):
             print(f"wrote {path}")
     return 0
 
 
-def _states_to_bvh(states: list, folder: Path) -> list[Path]:
-    """One BVH per person of the states, from their first state to their last, a state that
-    misses them holding their last pose; the rate is the states' median rate."""
-    from .io.bvh_writer import write_bvh
+def _view(args) -> int:
+    from .session.view import RerunView, view_hub, view_recording, view_session
 
-    if len(states) < 2:
-        raise ValueError(f"--bvh: expected a session with at least two states, this one has {len(states)}")
-    folder.mkdir(parents=True, exist_ok=True)
-    rate = 1e9 / float(np.median(np.diff([t for t, _ in states])))
-    people = sorted({pid for _, present in states for pid in present})
-    written = []
-    for pid in people:
-        seen = [k for k, (_, present) in enumerate(states) if pid in present]
-        frames, user, held = [], "", None
-        for _, present in states[seen[0]:seen[-1] + 1]:
-            if pid in present:
-                user, held = present[pid]
-            frames.append(held)
-        name = f"person{pid}_{user or 'no-headset'}.bvh"
-        written.append(write_bvh(folder / name, np.stack(frames), rate))
-    return written
+    if args.save is None and not args.spawn:
+        raise ValueError("view: expected --save FILE.rrd, --spawn or both")
+    if args.save is not None and args.save.exists():
+        raise FileExistsError(f"--save: {args.save} exists; choose another name (a view is never overwritten)")
+    live = args.source.startswith("tcp://")
+    if not live and not Path(args.source).is_file():
+        raise FileNotFoundError(f"source: expected a session file, a recording or tcp://HOST:PORT, "
+                                f"{args.source} is not a file")
+    if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
+        raise ValueError(f"--seconds: expected a positive duration, got {args.seconds}")
+    if args.keys is not None and not args.keys.is_dir():
+        raise FileNotFoundError(f"--keys: expected a folder of session keys, {args.keys} is not a folder")
+    is_session = False
+    if not live:
+        from .session.recorder import MAGIC
+
+        with open(args.source, "rb") as f:
+            is_session = f.read(len(MAGIC)) == MAGIC
+    view = RerunView(save=args.save, spawn=args.spawn)
+    progress = _Progress("view")
+    try:
+        if live:
+            counts = view_hub(args.source, view, args.seconds, args.keys)
+        elif is_session:
+            counts = view_session(args.source, view)
+        else:
+            counts = view_recording(args.source, view, args.condition, progress)
+    except BaseException:
+        progress.finish()
+        view.abort()
+        raise
+    progress.finish()
+    saved = view.close()
+    print(f"{args.source}: " + ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in counts.items())
+          + (f"; wrote {saved} (open it with `rerun {saved}`)" if saved else ""))
+    return 0
 
 
 def _node(args) -> int:
@@ -773,9 +814,32 @@ class _Progress:
 
 
 def _demo(args) -> int:
-    from .demo import run_demo
+    from .demo import format_summary, run_demo
 
-    run_demo(args.out, sensor=args.sensor, roll_deg=args.roll, pitch_deg=args.pitch, frames=args.frames)
+    if args.seed < 0:
+        raise ValueError(f"--seed: expected a non-negative integer, got {args.seed}")
+    bars: dict[str, _Progress] = {}
+    labels = {"render": "rendering both headsets", "track": "nodes and hub", "report": "writing the report"}
+
+    def progress(stage: str, done: int, total: int) -> None:
+        if stage not in bars:
+            for bar in bars.values():
+                bar.finish()
+            bars.clear()
+            bars[stage] = _Progress(labels[stage], unit="steps" if stage == "report" else "frames")
+        bars[stage](done, total)
+
+    start = time.perf_counter()
+    try:
+        summary = run_demo(args.out, seconds=args.seconds, frame_rate_hz=args.frame_rate, seed=args.seed,
+                           mocap=args.mocap, body_assets=args.body_assets, head_traces=args.head_traces,
+                           progress=progress)
+    finally:
+        for bar in bars.values():
+            bar.finish()
+    print(format_summary(summary))
+    print(f"wrote {args.out}/: " + ", ".join(summary["outputs"]) + f" in {time.perf_counter() - start:.0f} s; "
+          f"open {args.out / 'report.html'}")
     return 0
 
 

@@ -173,9 +173,9 @@ def _examples(plt, results: dict, examples: list):
             low, high = (np.percentile(valid, [1, 99]) if valid.size else (0.0, 1.0))
             panel.imshow(np.where(depth > 0, depth, np.nan), cmap="viridis", vmin=low, vmax=high)
             camera_from_world = invert_rigid(world_from_image)
-            _skeleton(panel, K, transform_points(camera_from_world, example["truth"]), "white", "--")
+            draw_skeleton(panel, K, transform_points(camera_from_world, example["truth"]), "white", "--")
             if tracked is not None:
-                _skeleton(panel, K, transform_points(camera_from_world, tracked), COLOURS[condition], "-")
+                draw_skeleton(panel, K, transform_points(camera_from_world, tracked), COLOURS[condition], "-")
             elif condition is not None:
                 panel.text(0.5, 0.5, "subject not found", transform=panel.transAxes, ha="center", color="white")
             panel.set_xlim(0, K["width"])
@@ -188,7 +188,7 @@ def _examples(plt, results: dict, examples: list):
     return figure
 
 
-def _skeleton(panel, K: dict, joints_in_camera: np.ndarray, colour: str, style: str) -> None:
+def draw_skeleton(panel, K: dict, joints_in_camera: np.ndarray, colour: str, style: str) -> None:
     z = joints_in_camera[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
         u = np.where(z > 1e-6, K["fx"] * joints_in_camera[:, 0] / z + K["cx"], np.nan)

@@ -5,10 +5,10 @@ figures, and every table of ``results.json``."""
 
 from __future__ import annotations
 
-import base64
 import html
 from pathlib import Path
 
+from .html_report import embedded_figure, page_head
 from .io.atomic import atomic_file
 
 __all__ = ["write_report"]
@@ -44,7 +44,7 @@ def write_report(results: dict, out: Path) -> Path:
     protocol = results["protocol"]
     conditions = protocol["conditions"]
     threshold = protocol["threshold_px"]
-    parts = [_HEAD, "<h1>Motion capture from a moving camera: the paper's experiment, reproduced</h1>"]
+    parts = [page_head("mutualmocap: the paper's experiment"), "<h1>Motion capture from a moving camera: the paper's experiment, reproduced</h1>"]
     parts.append(
         "<p>A depth-camera body tracker works when the camera is level and still. A camera on a headset "
         "rolls and pitches with the head. The method under test (Nakamura et al., 'A Mutual Motion Capture System for Face-to-face Collaboration', 2017) re-renders every depth "
@@ -72,9 +72,7 @@ def write_report(results: dict, out: Path) -> Path:
         path = out / name
         if not path.is_file():
             continue
-        data = base64.b64encode(path.read_bytes()).decode("ascii")
-        parts.append(f'<figure><img alt="{html.escape(name)}" src="data:image/png;base64,{data}">'
-                     f"<figcaption>{html.escape(FIGURE_CAPTIONS.get(name, name))}</figcaption></figure>")
+        parts.append(embedded_figure(path, FIGURE_CAPTIONS.get(name, name)))
     parts.append("<h2>Frames over the threshold</h2><p>Per body part: frames over the threshold / frames in "
                  "view, per condition. <i>level</i> is the still, level camera.</p>")
     parts.append(_cells_table(results, conditions, lambda e: f"{e['frames_over_threshold']}/{e['frames']}"))
@@ -177,17 +175,3 @@ def _t_table(results: dict) -> str:
                             + "</tr>")
     rows.append("</table>")
     return "\n".join(rows)
-
-
-_HEAD = """<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8">
-<title>mutualmocap: the paper's experiment</title>
-<style>
-body { font-family: sans-serif; max-width: 70em; margin: 2em auto; padding: 0 1em; line-height: 1.45; color: #222; }
-table { border-collapse: collapse; margin: 1em 0; font-size: 0.85em; }
-th, td { border: 1px solid #ccc; padding: 0.25em 0.5em; text-align: left; vertical-align: top; }
-th { background: #f2f2f2; }
-figure { margin: 1.5em 0; } img { max-width: 100%; }
-figcaption { font-size: 0.9em; color: #444; }
-.yes { color: #1e8449; font-weight: bold; } .no { color: #b03a2e; font-weight: bold; }
-</style></head><body>"""

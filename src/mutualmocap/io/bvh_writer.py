@@ -27,7 +27,7 @@ from ..geometry import rotation_between
 from ..skeleton import BONES, JOINTS
 from .atomic import atomic_file
 
-__all__ = ["write_bvh", "REST_DIRECTIONS"]
+__all__ = ["write_bvh", "write_session_bvh", "REST_DIRECTIONS"]
 
 _UP, _DOWN, _LEFT, _RIGHT = (0.0, 1.0, 0.0), (0.0, -1.0, 0.0), (1.0, 0.0, 0.0), (-1.0, 0.0, 0.0)
 _HIP = 1 / math.sqrt(2)
@@ -141,3 +141,27 @@ def write_bvh(path, joints_in_world, frame_rate_hz: float) -> Path:
     with atomic_file(path, "w") as f:
         f.write("\n".join(lines) + "\n")
     return Path(path)
+
+
+def write_session_bvh(states: list, folder) -> list[Path]:
+    """One BVH per person of a session's ``states`` ([(state_t_ns, {person: (user, joints (15, 3))})],
+    in time order) in ``folder`` (created), ``person<id>_<user or no-headset>.bvh``: from the
+    person's first state to their last, a state that misses them holding their last pose, at the
+    states' median rate. Returns the paths."""
+    if len(states) < 2:
+        raise ValueError(f"states: expected a session with at least two states, this one has {len(states)}")
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    rate = 1e9 / float(np.median(np.diff([t for t, _ in states])))
+    people = sorted({pid for _, present in states for pid in present})
+    written = []
+    for pid in people:
+        seen = [k for k, (_, present) in enumerate(states) if pid in present]
+        frames, user, held = [], "", None
+        for _, present in states[seen[0]:seen[-1] + 1]:
+            if pid in present:
+                user, held = present[pid]
+            frames.append(held)
+        name = f"person{pid}_{user or 'no-headset'}.bvh"
+        written.append(write_bvh(folder / name, np.stack(frames), rate))
+    return written

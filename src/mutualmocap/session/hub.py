@@ -14,7 +14,12 @@ messages older than the last one from that node (by ``seq``), counts every refus
 kind and logs each kind once (a node's hello restarts its counter, so a crashed node rejoins),
 and publishes the fused state (:class:`~.fusion.SessionFusion`)
 at ``rate_hz``, recording every message when asked (:mod:`.recorder`), encrypted and authenticated with the
-session's keys when given (:mod:`.security`). Not built yet: the sinks.
+session's keys when given (:mod:`.security`), and handing every state to its sinks (VMC, a view).
+
+In-process mode (``Hub(None, None)``), for tests and the demo: no sockets; the caller hands
+every message to :meth:`Hub.receive` and asks for each state with :meth:`Hub.tick`, on a clock
+of its own (``clock_ns``), and nodes build their messages with :class:`NodeMessages`. The bytes,
+the checks, the fusion and the recording are the same as over ZeroMQ.
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ from .recorder import INBOUND, OUTBOUND
 from .protocol import (ClockPing, ClockPong, HeadsetPose, Heartbeat, Hello, ObservedPerson, PersonState,
                        ProtocolError, SessionState, Skeletons, decode, encode)
 
-__all__ = ["Hub", "NodeClient", "free_port_pair"]
+__all__ = ["Hub", "NodeClient", "NodeMessages", "free_port_pair"]
 
 log = logging.getLogger("mutualmocap.hub")
 HUB_ID = "hub"
@@ -64,15 +69,50 @@ class Hub:
     picks free ports; see ``inbound_endpoint``). rate_hz: state messages per second.
     fresh_ns: observations older than this (hub clock) are not fused."""
 
-    def __init__(self, inbound: str = "tcp://127.0.0.1:*", outbound: str = "tcp://127.0.0.1:*", *,
-                 rate_hz: float = 60.0, fresh_ns: int = 200_000_000, record=None, keys=None, sinks=()):
-        import zmq
-
-        from .recorder import MAX_RECORD_BYTES, SessionRecorder
+    def __init__(self, inbound: str | None = "tcp://127.0.0.1:*", outbound: str | None = "tcp://127.0.0.1:*", *,
+                 rate_hz: float = 60.0, fresh_ns: int = 200_000_000, record=None, keys=None, sinks=(),
+                 clock_ns=None):
+        """inbound, outbound: both None for the in-process mode. clock_ns: the hub's clock, ns
+        (default: this machine's monotonic clock)."""
+        from .recorder import SessionRecorder
 
         if not (isinstance(rate_hz, (int, float)) and 0 < rate_hz <= 1000):
             raise ValueError(f"rate_hz: expected (0, 1000] states per second, got {rate_hz!r}")
+        if (inbound is None) != (outbound is None):
+            raise ValueError("inbound, outbound: expected two endpoints, or both None for the in-process mode")
+        if inbound is None and keys is not None:
+            raise ValueError("keys: the in-process mode has no sockets to encrypt")
         self.refused: Counter = Counter()      # kind of problem -> count
+        self._now_ns = _now_ns if clock_ns is None else clock_ns
+        self.period_ns = int(1e9 / rate_hz)
+        self.fresh_ns = int(fresh_ns)
+        self.fusion = SessionFusion()
+        self.nodes: dict[str, dict] = {}       # node -> {hello, last_seen_ns, seq}
+        self.headsets: dict[str, tuple[int, np.ndarray]] = {}
+        self.skeletons: dict[str, Skeletons] = {}
+        self.states_sent = 0
+        self.last_state: SessionState | None = None
+        # per state, how long after its tick it was sent: the hub's own added latency
+        self.lateness_ns: deque[int] = deque(maxlen=1_000_000)
+        self._seq = 0
+        self._stop = threading.Event()
+        # outputs that take every state (``send(state)``), e.g. the VMC sink (:mod:`.vmc`)
+        self.sinks = list(sinks)
+        self._in = self._out = self._auth = None
+        self._monitors: list = []
+        self.inbound_endpoint = self.outbound_endpoint = None
+        if inbound is not None:
+            self._open_sockets(inbound, outbound, keys)
+        # every message in and out, to a session file (docs/protocol.md), when asked; opened
+        # last, so that a hub that cannot bind leaves no file
+        self.recorder = SessionRecorder(record) if record is not None else None
+        self._recorder_flushed_ns = self._now_ns()
+
+    def _open_sockets(self, inbound: str, outbound: str, keys) -> None:
+        import zmq
+
+        from .recorder import MAX_RECORD_BYTES
+
         self._zmq = zmq
         self._context = zmq.Context()  # its own: a context has at most one authenticator
         self._in = self._context.socket(zmq.SUB)
@@ -109,41 +149,28 @@ class Hub:
         self._out.bind(outbound)
         self.inbound_endpoint = self._in.getsockopt(zmq.LAST_ENDPOINT).decode()
         self.outbound_endpoint = self._out.getsockopt(zmq.LAST_ENDPOINT).decode()
-        self.period_ns = int(1e9 / rate_hz)
-        self.fresh_ns = int(fresh_ns)
-        self.fusion = SessionFusion()
-        self.nodes: dict[str, dict] = {}       # node -> {hello, last_seen_ns, seq}
-        self.headsets: dict[str, tuple[int, np.ndarray]] = {}
-        self.skeletons: dict[str, Skeletons] = {}
-        self.states_sent = 0
-        self.last_state: SessionState | None = None
-        # per state, how long after its tick it was sent: the hub's own added latency
-        self.lateness_ns: deque[int] = deque(maxlen=1_000_000)
-        self._seq = 0
-        self._stop = threading.Event()
-        # every message in and out, to a session file (docs/protocol.md), when asked
-        self.recorder = SessionRecorder(record) if record is not None else None
-        self._recorder_flushed_ns = _now_ns()
-        # outputs that take every state (``send(state)``), e.g. the VMC sink (:mod:`.vmc`)
-        self.sinks = list(sinks)
 
     def stop(self) -> None:
         self._stop.set()
 
     def close(self) -> None:
-        for sock, monitor in zip((self._in, self._out), self._monitors):
-            sock.disable_monitor()
-            monitor.close()
-        self._in.close()
-        self._out.close()
-        if self._auth is not None:
-            self._auth.stop()
-        self._context.term()
+        if self._in is not None:
+            for sock, monitor in zip((self._in, self._out), self._monitors):
+                sock.disable_monitor()
+                monitor.close()
+            self._in.close()
+            self._out.close()
+            if self._auth is not None:
+                self._auth.stop()
+            self._context.term()
         if self.recorder is not None:
             self.recorder.close()
 
     def run(self) -> None:
         """Receives and publishes until :meth:`stop` (call it from another thread)."""
+        if self._in is None:
+            raise RuntimeError("Hub.run: the in-process hub has no sockets; call receive() and tick()")
+        _now_ns = self._now_ns
         poller = self._zmq.Poller()
         poller.register(self._in, self._zmq.POLLIN)
         for monitor in self._monitors:
@@ -163,12 +190,7 @@ class Hub:
                 self.recorder.flush()  # at least each second, even when nothing arrives
                 self._recorder_flushed_ns = _now_ns()
             if _now_ns() >= next_state:
-                self.last_state = self.state(next_state)
-                self._send(self.last_state)
-                self.lateness_ns.append(_now_ns() - next_state)
-                for sink in self.sinks:
-                    sink.send(self.last_state)
-                self.states_sent += 1
+                self.tick(next_state)
                 next_state += self.period_ns
                 if next_state < _now_ns():  # fell behind (a stall): skip, never burst
                     next_state = _now_ns() + self.period_ns
@@ -203,7 +225,7 @@ class Hub:
         if isinstance(message, Hello):
             node["hello"] = message
         elif isinstance(message, ClockPing):
-            self._send(ClockPong(HUB_ID, self._next_seq(), _now_ns(), ping_node=message.node, ping_seq=message.seq,
+            self._send(ClockPong(HUB_ID, self._next_seq(), self._now_ns(), ping_node=message.node, ping_seq=message.seq,
                                  t0_ns=message.t_ns, t1_ns=received_ns))
         elif isinstance(message, HeadsetPose):
             self.headsets[message.node] = (message.pose_t_ns, message.world_from_hmd)
@@ -216,6 +238,16 @@ class Hub:
         elif not isinstance(message, Heartbeat):
             self._refuse("unexpected kind", f"{message.node} sent a {type(message).__name__}")
 
+    def tick(self, t_ns: int) -> SessionState:
+        """The state at ``t_ns`` (hub clock), published, recorded and handed to the sinks."""
+        self.last_state = self.state(t_ns)
+        self._send(self.last_state)
+        self.lateness_ns.append(self._now_ns() - t_ns)
+        for sink in self.sinks:
+            sink.send(self.last_state)
+        self.states_sent += 1
+        return self.last_state
+
     def state(self, t_ns: int) -> SessionState:
         """The fused state at ``t_ns`` (hub clock) from what is fresh."""
         observations = [Observation(node, p.track_id, s.capture_t_ns, p.joints, p.confidence, p.supported)
@@ -224,7 +256,7 @@ class Hub:
         headsets = {node: pose for node, (when, pose) in self.headsets.items()
                     if t_ns - when <= 5 * self.fresh_ns and self._has_headset(node)}
         people = self.fusion.update(t_ns, observations, headsets)
-        return SessionState(HUB_ID, self._next_seq(), _now_ns(), state_t_ns=t_ns,
+        return SessionState(HUB_ID, self._next_seq(), self._now_ns(), state_t_ns=t_ns,
                             people=tuple(PersonState(p.person, p.user, p.joints, p.confidence, p.seen) for p in people))
 
     def lateness_ms(self, percentile: float) -> float | None:
@@ -240,7 +272,9 @@ class Hub:
     def _send(self, message) -> None:
         data = encode(message)
         if self.recorder is not None:
-            self.recorder.write(_now_ns(), OUTBOUND, data)
+            self.recorder.write(self._now_ns(), OUTBOUND, data)
+        if self._out is None:  # in-process: nobody to publish to
+            return
         try:
             self._out.send(data, self._zmq.NOBLOCK)
         except self._zmq.Again:  # no subscriber keeps up: the state is dropped, never queued
@@ -254,6 +288,43 @@ class Hub:
         self.refused[kind] += 1
         if self.refused[kind] == 1:
             log.warning("hub: refused a message (%s): %s; further ones are counted, not logged", kind, detail)
+
+
+class NodeMessages:
+    """A node's messages, encoded: the node id, its ``seq`` counter and its clock (``clock_ns``,
+    default this machine's monotonic clock). :class:`NodeClient` sends them over ZeroMQ; the
+    in-process mode hands them to :meth:`Hub.receive`."""
+
+    def __init__(self, node: str, *, has_headset: bool = True, sensor: str = "", software: str = "",
+                 clock_ns=None):
+        self.node = node
+        self.clock_ns = _now_ns if clock_ns is None else clock_ns
+        self._seq = 0
+        self._hello = (sensor, has_headset, software)
+
+    def _next(self) -> tuple[int, int]:
+        self._seq += 1
+        return self._seq, self.clock_ns()
+
+    def hello(self) -> bytes:
+        sensor, has_headset, software = self._hello
+        return encode(Hello(self.node, *self._next(), sensor=sensor, has_headset=has_headset, software=software))
+
+    def heartbeat(self) -> bytes:
+        return encode(Heartbeat(self.node, *self._next()))
+
+    def ping(self) -> bytes:
+        return encode(ClockPing(self.node, *self._next()))
+
+    def pose(self, world_from_hmd, pose_t_ns: int) -> bytes:
+        """The headset's pose captured at ``pose_t_ns`` (the hub's clock)."""
+        return encode(HeadsetPose(self.node, *self._next(), pose_t_ns=int(pose_t_ns), world_from_hmd=world_from_hmd))
+
+    def skeletons(self, people, capture_t_ns: int) -> bytes:
+        """People (``NodePerson``s or anything with track_id, joints_in_world, confidence,
+        supported) seen in the frame captured at ``capture_t_ns`` (the hub's clock)."""
+        observed = tuple(ObservedPerson(p.track_id, p.joints_in_world, p.confidence, p.supported) for p in people)
+        return encode(Skeletons(self.node, *self._next(), capture_t_ns=int(capture_t_ns), people=observed))
 
 
 class NodeClient:
@@ -284,46 +355,39 @@ class NodeClient:
         self._out.connect(hub_inbound)
         self._in.connect(hub_outbound)
         self.node = node
-        self._clock_ns = _now_ns if clock_ns is None else clock_ns
+        self.messages = NodeMessages(node, has_headset=has_headset, sensor=sensor, software=software,
+                                     clock_ns=clock_ns)
+        self._clock_ns = self.messages.clock_ns
         self.clock = ClockSync()
         self.state: SessionState | None = None
-        self._seq = 0
-        self._hello = (sensor, has_headset, software)
 
     def close(self) -> None:
         self._in.close()
         self._out.close()
 
-    def _send(self, message) -> None:
-        self._out.send(encode(message), self._zmq.NOBLOCK)
-
-    def _next(self) -> tuple[int, int]:
-        self._seq += 1
-        return self._seq, self._clock_ns()
+    def _send(self, data: bytes) -> None:
+        self._out.send(data, self._zmq.NOBLOCK)
 
     def _hub_time(self, node_t_ns: int) -> int:
         return self.clock.to_hub(node_t_ns) if self.clock.samples else int(node_t_ns)
 
     def hello(self) -> None:
-        sensor, has_headset, software = self._hello
-        self._send(Hello(self.node, *self._next(), sensor=sensor, has_headset=has_headset, software=software))
+        self._send(self.messages.hello())
 
     def heartbeat(self) -> None:
-        self._send(Heartbeat(self.node, *self._next()))
+        self._send(self.messages.heartbeat())
 
     def ping(self) -> None:
-        self._send(ClockPing(self.node, *self._next()))
+        self._send(self.messages.ping())
 
     def send_pose(self, world_from_hmd, pose_t_ns: int) -> None:
         """The headset's pose captured at ``pose_t_ns`` (this node's clock)."""
-        self._send(HeadsetPose(self.node, *self._next(), pose_t_ns=self._hub_time(pose_t_ns),
-                               world_from_hmd=world_from_hmd))
+        self._send(self.messages.pose(world_from_hmd, self._hub_time(pose_t_ns)))
 
     def send_skeletons(self, people, capture_t_ns: int) -> None:
-        """People (``NodePerson``s or anything with track_id, joints_in_world, confidence,
-        supported) seen in the frame captured at ``capture_t_ns`` (this node's clock)."""
-        observed = tuple(ObservedPerson(p.track_id, p.joints_in_world, p.confidence, p.supported) for p in people)
-        self._send(Skeletons(self.node, *self._next(), capture_t_ns=self._hub_time(capture_t_ns), people=observed))
+        """People seen in the frame captured at ``capture_t_ns`` (this node's clock); see
+        :meth:`NodeMessages.skeletons`."""
+        self._send(self.messages.skeletons(people, self._hub_time(capture_t_ns)))
 
     def poll(self, timeout_ms: int = 0) -> int:
         """Reads what the hub sent (pongs update the clock, states replace ``state``); returns
