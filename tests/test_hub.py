@@ -134,7 +134,7 @@ def test_hub_and_two_nodes_from_the_command_line(tmp_path):
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         time.sleep(1.0)
-        nodes = [subprocess.Popen([sys.executable, "-m", "mutualmocap.cli", "node", str(tmp_path / f"headset{k}.mcap"),
+        nodes = [subprocess.Popen([sys.executable, "-m", "mutualmocap.cli", "node", "--source", str(tmp_path / f"headset{k}.mcap"),
                                    "--hub", f"tcp://127.0.0.1:{port}", "--realtime"],
                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for k in (1, 2)]
         outputs = [n.communicate(timeout=60) for n in nodes]
@@ -153,10 +153,10 @@ def test_hub_and_node_bad_arguments(tmp_path):
     assert result.returncode == 2 and "--host: expected a loopback address (127.0.0.1) without --keys" in result.stderr
     result = run_cli("hub", "--port", "70000", "--seconds", "1")
     assert result.returncode == 2 and "--port: expected a port in [1, 65534]" in result.stderr
-    result = run_cli("node", str(tmp_path / "none.mcap"))
-    assert result.returncode == 2 and "recording: expected a recording file" in result.stderr
+    result = run_cli("node", "--source", str(tmp_path / "none.mcap"))
+    assert result.returncode == 2 and "--source: " in result.stderr and "does not exist" in result.stderr
     (tmp_path / "x.mcap").write_bytes(b"")
-    result = run_cli("node", str(tmp_path / "x.mcap"), "--hub", "udp://somewhere")
+    result = run_cli("node", "--source", str(tmp_path / "x.mcap"), "--hub", "udp://somewhere")
     assert result.returncode == 2 and "--hub: expected tcp://HOST:PORT" in result.stderr
 
 
@@ -270,7 +270,7 @@ def test_a_node_killed_mid_stream_comes_back(tmp_path):
     hub = Hub(f"tcp://127.0.0.1:{port}", f"tcp://127.0.0.1:{port + 1}", rate_hz=50.0)
     thread = threading.Thread(target=hub.run, daemon=True)
     thread.start()
-    command = [sys.executable, "-m", "mutualmocap.cli", "node", str(tmp_path / "headset1.mcap"), "--hub",
+    command = [sys.executable, "-m", "mutualmocap.cli", "node", "--source", str(tmp_path / "headset1.mcap"), "--hub",
                f"tcp://127.0.0.1:{port}", "--realtime"]
     try:
         first = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

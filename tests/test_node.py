@@ -181,7 +181,7 @@ def recording(tmp_path_factory):
 
 def test_run_writes_one_line_per_frame(recording, tmp_path):
     out = tmp_path / "skeletons.jsonl"
-    result = run_cli("run", str(recording), "--out", str(out), "--condition", "transform")
+    result = run_cli("run", "--source", str(recording), "--out", str(out), "--condition", "transform")
     assert result.returncode == 0, result.stderr
     lines = [json.loads(line) for line in out.read_text().splitlines()]
     assert len(lines) == len(mm.open_recording(recording))
@@ -195,15 +195,15 @@ def test_run_writes_one_line_per_frame(recording, tmp_path):
 
 
 def test_run_bad_arguments(recording, tmp_path):
-    result = run_cli("run", str(tmp_path / "missing.mcap"), "--out", str(tmp_path / "o.jsonl"))
-    assert result.returncode == 2 and "recording: expected a recording file" in result.stderr
-    result = run_cli("run", str(recording), "--out", str(tmp_path / "no" / "o.jsonl"))
+    result = run_cli("run", "--source", str(tmp_path / "missing.mcap"), "--out", str(tmp_path / "o.jsonl"))
+    assert result.returncode == 2 and "--source: " in result.stderr and "does not exist" in result.stderr
+    result = run_cli("run", "--source", str(recording), "--out", str(tmp_path / "no" / "o.jsonl"))
     assert result.returncode == 2 and "--out" in result.stderr
-    result = run_cli("run", str(recording), "--out", str(tmp_path / "o.jsonl"), "--condition", "magic")
+    result = run_cli("run", "--source", str(recording), "--out", str(tmp_path / "o.jsonl"), "--condition", "magic")
     assert result.returncode == 2 and "--condition" in result.stderr
     not_a_recording = tmp_path / "junk.mcap"
     not_a_recording.write_bytes(b"not an mcap file at all")
-    result = run_cli("run", str(not_a_recording), "--out", str(tmp_path / "o.jsonl"))
+    result = run_cli("run", "--source", str(not_a_recording), "--out", str(tmp_path / "o.jsonl"))
     assert result.returncode == 2 and "junk.mcap" in result.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["junk.mcap"]
 
@@ -216,7 +216,7 @@ def test_run_tracks_makehuman_people_in_the_world(tmp_path):
     synth.mkdir()
     result = run_cli("synth", "face-to-face", "--out", str(synth), "--seconds", "1", "--body-assets", str(ASSETS))
     assert result.returncode == 0, result.stderr
-    result = run_cli("run", str(sorted(synth.glob("*.mcap"))[0]), "--out", str(tmp_path / "s.jsonl"))
+    result = run_cli("run", "--source", str(sorted(synth.glob("*.mcap"))[0]), "--out", str(tmp_path / "s.jsonl"))
     assert result.returncode == 0, result.stderr
     error_mm = float(result.stdout.split("true ones: ")[1].split(" mm")[0])
     assert error_mm < 110, result.stdout

@@ -372,3 +372,41 @@ def test_subsample_keeps_pixels_and_rays_consistent():
     u2, v2 = K2.project(point)
     assert (u2, v2) == pytest.approx((u / 2, v / 2))
     assert small[100, 50] == depth[200, 100]
+
+
+# ------------------------------------------------------------------ the command line
+
+
+def run_cli(*args):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "mutualmocap.cli", *args], capture_output=True, text=True)
+
+
+def test_export_and_run_on_a_tum_sequence_with_each_pose_source(recording, tmp_path):
+    tum = tmp_path / "rgbd_dataset_synthetic"
+    result = run_cli("export", "--source", str(recording), "--out", str(tum))
+    assert result.returncode == 0, result.stderr
+    assert "11 frames" in result.stdout
+    for pose in ("source", "floor", str(tum / "groundtruth.txt")):
+        out = tmp_path / f"{len(list(tmp_path.iterdir()))}.jsonl"
+        result = run_cli("run", "--source", f"tum:{tum}", "--pose", pose, "--out", str(out))
+        assert result.returncode == 0, result.stderr
+        lines = out.read_text().splitlines()
+        assert len(lines) == 11 and "11 frames" in result.stdout
+    result = run_cli("run", "--source", f"tum:{tum}", "--pose", "imu", "--out", str(tmp_path / "x.jsonl"))
+    assert result.returncode == 2 and "--pose imu" in result.stderr and "no IMU" in result.stderr
+    result = run_cli("export", "--source", str(recording), "--out", str(tum))
+    assert result.returncode == 2 and "out_dir" in result.stderr  # never over an existing sequence
+
+
+def test_run_source_arguments_are_named(recording, tmp_path):
+    out = tmp_path / "o.jsonl"
+    result = run_cli("run", "--source", "kinect:0", "--out", str(out))
+    assert result.returncode == 2 and "unknown kind 'kinect'" in result.stderr
+    result = run_cli("run", "--source", str(recording), "--intrinsics", "1,2,3", "--out", str(out))
+    assert result.returncode == 2 and "--intrinsics" in result.stderr
+    result = run_cli("run", "--source", str(recording), "--mount", str(tmp_path / "none.toml"), "--out", str(out))
+    assert result.returncode == 2 and "--mount" in result.stderr
+    assert not out.exists()

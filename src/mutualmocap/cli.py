@@ -140,14 +140,14 @@ def _parser() -> argparse.ArgumentParser:
     train.set_defaults(run=_train)
 
     run = commands.add_parser(
-        "run", help="track every frame of a recording with the node and write the skeletons in the world",
-        description="Runs the per-headset node on each frame of RECORDING (a recording of "
-        "docs/recording-format.md, such as `mutualmocap synth` writes): the Base from the pose the "
-        "headset believes, the condition's correction, the body tracker, the joints moved to the "
-        "world. Writes one JSON line per frame to --out and prints a summary: people per frame, "
-        "milliseconds per stage, frames/s, and, where the recording holds true joints, the mean "
-        "error of the supported joints.")
-    run.add_argument("recording", type=Path, help="the recording (.mcap)")
+        "run", help="track every frame of a source with the node and write the skeletons in the world",
+        description="Runs the per-headset node on each frame of --source (a recording such as `mutualmocap "
+        "synth` writes, a TUM RGB-D sequence, a ROS bag, a RealSense recording or camera; docs/sources.md): "
+        "the Base from the frame's pose (--pose), the condition's correction, the body tracker, the joints "
+        "moved to the world. Writes one JSON line per frame to --out and prints a summary: people per frame, "
+        "milliseconds per stage, frames/s, and, where the source holds true joints, the mean error of the "
+        "supported joints.")
+    _add_source_arguments(run)
     run.add_argument("--out", type=Path, required=True, help="the JSON-lines file to write")
     run.add_argument("--condition", choices=("naive", "transform", "transform+fill"), default="transform+fill",
                      help="the paper's condition (default: %(default)s)")
@@ -156,6 +156,20 @@ def _parser() -> argparse.ArgumentParser:
                      "(default: %(default)s, as the paper)")
     run.add_argument("--model", type=Path, help="tracker model file (default: the shipped one)")
     run.set_defaults(run=_run)
+
+    export = commands.add_parser(
+        "export", help="write a source in another format (TUM RGB-D)",
+        description="Writes --source as a TUM RGB-D sequence folder (docs/sources.md): depth PNGs at 5000 units per "
+        "metre, colour where the frames have it, depth.txt, rgb.txt, groundtruth.txt (for a synthetic recording the "
+        "true camera poses, unless --believed-poses) and camera.txt (the intrinsics). The folder appears whole or "
+        "not at all.")
+    export.add_argument("--source", required=True, help="what to write: a recording, or any --source of `run`")
+    export.add_argument("--format", choices=("tum",), default="tum", help="the format (default: %(default)s)")
+    export.add_argument("--out", type=Path, required=True, help="the folder to create (new or empty)")
+    export.add_argument("--believed-poses", action="store_true",
+                        help="write the poses the node would believe (IMU-like), not the true ones")
+    export.add_argument("--up", default="auto", help="for a TUM source: its world's up axis (default: %(default)s)")
+    export.set_defaults(run=_export)
 
     evaluate = commands.add_parser(
         "eval", help="run an experiment: `eval paper` is the paper's §5 on the synthetic world",
@@ -245,11 +259,11 @@ def _parser() -> argparse.ArgumentParser:
     view.set_defaults(run=_view)
 
     node = commands.add_parser(
-        "node", help="run a node on a recording and send what it sees to a hub",
-        description="Tracks every frame of RECORDING with the node (docs/node.md) and sends the hub a hello, "
-        "the headset pose (when the recording's camera is worn), the skeletons in the world and a clock "
-        "ping each second; prints what the hub's state holds at the end.")
-    node.add_argument("recording", type=Path, help="a mutualmocap recording (.mcap)")
+        "node", help="run a node on a source and send what it sees to a hub",
+        description="Tracks every frame of --source with the node (docs/node.md, docs/sources.md) and sends the "
+        "hub a hello, the headset pose (when the camera is worn: a recording's wearer, or --mount), the skeletons "
+        "in the world and a clock ping each second; prints what the hub's state holds at the end.")
+    _add_source_arguments(node)
     node.add_argument("--hub", default="tcp://127.0.0.1:5555", help="the hub's inbound endpoint (default: %(default)s)")
     node.add_argument("--condition", choices=("naive", "transform", "transform+fill"), default="transform+fill",
                       help="the correction (default: %(default)s)")
@@ -377,32 +391,80 @@ def _synth(args) -> int:
     return 0
 
 
+def _add_source_arguments(parser) -> None:
+    from .sources import POSE_SOURCES, SOURCE_SYNTAX
+
+    group = parser.add_argument_group("source (docs/sources.md)")
+    group.add_argument("--source", required=True, help=f"where the frames come from: {SOURCE_SYNTAX}")
+    group.add_argument("--pose", default="source", help=f"where each frame's pose comes from: {', '.join(POSE_SOURCES)} "
+                       "(gravity from the depth image's floor) or a TUM trajectory file (default: %(default)s)")
+    group.add_argument("--mount", type=Path, help="a mount file (TOML, docs/mounting.md): the poses are the "
+                       "headset's, the camera sits at its hmd_from_camera")
+    group.add_argument("--up", default="auto", help="TUM: the axis of its world that points up, e.g. +z, or auto "
+                       "(found from the floor; default)")
+    group.add_argument("--intrinsics", help="fx,fy,cx,cy,width,height of the depth camera, when the source does not "
+                       "say them (or to override them)")
+    group.add_argument("--depth-topic", help="ROS bag: the depth image topic (default: the only one)")
+    group.add_argument("--pose-topic", help="ROS bag: a PoseStamped, TransformStamped or Odometry topic")
+    group.add_argument("--imu-topic", help="ROS bag: a sensor_msgs/Imu topic (for --pose imu)")
+    group.add_argument("--camera-info-topic", help="ROS bag: the depth camera's CameraInfo topic (default: found)")
+
+
+def _open_posed_source(args):
+    """The source of ``args`` with its pose source and mount: (PosedSource, hmd_from_camera or None)."""
+    from .camera import Intrinsics
+    from .sources import PosedSource, load_mount, open_source
+
+    intrinsics = None
+    if args.intrinsics is not None:
+        parts = args.intrinsics.split(",")
+        try:
+            fx, fy, cx, cy, width, height = (float(v) for v in parts)
+            intrinsics = Intrinsics(fx, fy, cx, cy, int(width), int(height))
+        except ValueError as error:
+            raise ValueError(f"--intrinsics: expected fx,fy,cx,cy,width,height, got {args.intrinsics!r} ({error})") from None
+    source = open_source(args.source, up=args.up, depth_topic=args.depth_topic, pose_topic=args.pose_topic,
+                         imu_topic=args.imu_topic, camera_info_topic=args.camera_info_topic, intrinsics=intrinsics)
+    mount = load_mount(args.mount) if args.mount is not None else None
+    return PosedSource(source, args.pose, hmd_from_camera=mount), mount
+
+
+def _tracker_view(depth_m, intrinsics):
+    """Frames wider than the tracker's 320 pixels by a whole factor are subsampled to it (the
+    forest was trained at 320×240; docs/sources.md)."""
+    from .sources import subsample
+
+    factor = intrinsics.width // 320 if intrinsics.width % 320 == 0 and intrinsics.height % 240 == 0 else 1
+    return subsample(depth_m, intrinsics, max(factor, 1))
+
+
 def _run(args) -> int:
     import json
 
     import numpy as np
 
     from .io.atomic import atomic_file
-    from .io.recording import open_recording
     from .node import STAGES, Node
     from .skeleton import JOINTS
     from .tracking import BodyTracker
 
-    if not args.recording.is_file():
-        raise FileNotFoundError(f"recording: expected a recording file, {args.recording} is not a file")
     if not args.out.parent.is_dir() and str(args.out.parent):
         raise FileNotFoundError(f"--out: the folder {args.out.parent} does not exist")
-    recording = open_recording(args.recording)
-    node = Node(recording.intrinsics, condition=args.condition, fill_threshold_m=args.fill_threshold,
-                tracker=BodyTracker(args.model))
+    source, _ = _open_posed_source(args)
+    _, K = _tracker_view(np.zeros(source.intrinsics.shape, np.float32), source.intrinsics)
+    node = Node(K, condition=args.condition, fill_threshold_m=args.fill_threshold, tracker=BodyTracker(args.model))
     torso = JOINTS.index("torso")
     timings = {stage: [] for stage in STAGES + ("total",)}
     people_seen, errors = [], []
     progress = _Progress(f"run {args.condition}")
     try:
-        with atomic_file(args.out, "w") as out:
-            for frame in recording.frames():
-                result = node.process(frame.depth_m, frame.world_from_camera, frame.timestamp_ns)
+        with source, atomic_file(args.out, "w") as out:
+            for frame in source.frames():
+                progress(frame.index + 1, len(source))
+                if frame.world_from_camera is None:
+                    continue  # counted in source.stats
+                depth, _ = _tracker_view(frame.depth_m, source.intrinsics)
+                result = node.process(depth, frame.world_from_camera, frame.timestamp_ns)
                 for stage, ms in result.timings_ms.items():
                     timings[stage].append(ms)
                 people_seen.append(len(result.people))
@@ -418,21 +480,36 @@ def _run(args) -> int:
                                 "confidence": np.round(p.confidence, 4).tolist(),
                                 "supported": p.supported.tolist()} for p in result.people],
                     "timings_ms": {k: round(v, 4) for k, v in result.timings_ms.items()}}) + "\n")
-                progress(frame.index + 1, len(recording))
     finally:
         progress.finish()
     frames = len(people_seen)
+    skipped = source.stats["without_pose"]
+    note = f" ({skipped} frames without a pose skipped)" if skipped else ""
     if frames == 0:
-        print(f"wrote {args.out}: the recording has no frames")
+        print(f"wrote {args.out}: no frame was tracked{note}")
         return 0
     mean = {stage: float(np.mean(v)) for stage, v in timings.items()}
-    print(f"wrote {args.out}: {frames} frames, condition {args.condition}, "
+    print(f"wrote {args.out}: {frames} frames{note}, condition {args.condition}, "
           f"{np.mean(people_seen):.2f} people per frame")
     print("ms per frame: " + ", ".join(f"{stage} {mean[stage]:.2f}" for stage in STAGES)
           + f"; total {mean['total']:.2f} ({1e3 / mean['total']:.0f} frames/s)")
     if errors:
         print(f"mean error of the supported joints against the true ones: {np.mean(errors) * 1e3:.0f} mm "
               f"({len(errors)} joints)")
+    return 0
+
+
+def _export(args) -> int:
+    from .sources import open_source, write_tum
+
+    source = open_source(args.source, up=args.up)
+    progress = _Progress("export tum")
+    try:
+        with source:
+            out = write_tum(source, args.out, true_poses=not args.believed_poses, progress=progress)
+    finally:
+        progress.finish()
+    print(f"wrote {out}: {len(source)} frames as a TUM RGB-D sequence")
     return 0
 
 
@@ -660,27 +737,26 @@ def _view(args) -> int:
 
 def _node(args) -> int:
     from .geometry import invert_rigid
-    from .io.recording import open_recording
     from .node import Node
     from .session.hub import NodeClient
     from .synth.headset import camera_mount
 
-    if not args.recording.is_file():
-        raise FileNotFoundError(f"recording: expected a recording file, {args.recording} is not a file")
     host, _, port = args.hub.removeprefix("tcp://").rpartition(":")
     if not args.hub.startswith("tcp://") or not port.isdigit():
         raise ValueError(f"--hub: expected tcp://HOST:PORT, got {args.hub!r}")
-    inbound, outbound = f"tcp://{host}:{port}", f"tcp://{host}:{int(port) + 1}"
-    recording = open_recording(args.recording)
-    worn = recording.metadata.get("wearer") is not None
-    camera_from_hmd = invert_rigid(camera_mount())
     if args.keys is not None and not args.keys.is_dir():
         raise FileNotFoundError(f"--keys: expected a folder of session keys, {args.keys} is not a folder")
-    client = NodeClient(recording.node_id, inbound, outbound, has_headset=worn,
-                        sensor=str(recording.metadata.get("sensor", "")), software=f"mutualmocap {_version()}",
-                        keys=args.keys)
-    node = Node(recording.intrinsics, condition=args.condition)
-    progress = _Progress(f"node {recording.node_id}")
+    inbound, outbound = f"tcp://{host}:{port}", f"tcp://{host}:{int(port) + 1}"
+    source, mount = _open_posed_source(args)
+    metadata = getattr(source.source, "metadata", {})
+    # a worn camera: a synthetic recording's wearer (its headset's mount is the synthetic one), or --mount
+    worn = mount is not None or metadata.get("wearer") is not None
+    camera_from_hmd = invert_rigid(mount if mount is not None else camera_mount())
+    client = NodeClient(source.node_id, inbound, outbound, has_headset=worn,
+                        sensor=str(metadata.get("sensor", "")), software=f"mutualmocap {_version()}", keys=args.keys)
+    _, K = _tracker_view(np.zeros(source.intrinsics.shape, np.float32), source.intrinsics)
+    node = Node(K, condition=args.condition)
+    progress = _Progress(f"node {source.node_id}")
     frames = sent = 0
     start = time.monotonic_ns()
     first_ns = None
@@ -688,32 +764,38 @@ def _node(args) -> int:
     try:
         time.sleep(0.3)  # PUB/SUB: the first messages after connecting are lost until the link is up
         client.hello()
-        for frame in recording.frames():
-            if first_ns is None:
-                first_ns = frame.timestamp_ns
-            if args.realtime:
-                delay = (frame.timestamp_ns - first_ns) - (time.monotonic_ns() - start)
-                if delay > 0:
-                    time.sleep(delay * 1e-9)
-            now = time.monotonic_ns()
-            if now - last_ping > 1_000_000_000:
-                client.ping()
-                last_ping = now
-            result = node.process(frame.depth_m, frame.world_from_camera, frame.timestamp_ns)
-            if worn:
-                client.send_pose(frame.world_from_camera @ camera_from_hmd, now)
-            client.send_skeletons(result.people, now)
-            sent += len(result.people)
-            client.poll(0)
-            frames += 1
-            progress(frames, len(recording))
+        with source:
+            for frame in source.frames():
+                progress(frame.index + 1, len(source))
+                if frame.world_from_camera is None:
+                    continue
+                if first_ns is None:
+                    first_ns = frame.timestamp_ns
+                if args.realtime:
+                    delay = (frame.timestamp_ns - first_ns) - (time.monotonic_ns() - start)
+                    if delay > 0:
+                        time.sleep(delay * 1e-9)
+                now = time.monotonic_ns()
+                if now - last_ping > 1_000_000_000:
+                    client.ping()
+                    last_ping = now
+                depth, _ = _tracker_view(frame.depth_m, source.intrinsics)
+                result = node.process(depth, frame.world_from_camera, frame.timestamp_ns)
+                if worn:
+                    client.send_pose(frame.world_from_camera @ camera_from_hmd, now)
+                client.send_skeletons(result.people, now)
+                sent += len(result.people)
+                client.poll(0)
+                frames += 1
         client.poll(300)
     finally:
         progress.finish()
         client.close()
     state = client.state
     offset = client.clock.offset_ns
-    print(f"node {recording.node_id}: {frames} frames, {sent} skeletons sent to {inbound}; clock offset "
+    skipped = source.stats["without_pose"]
+    print(f"node {source.node_id}: {frames} frames" + (f" ({skipped} without a pose skipped)" if skipped else "")
+          + f", {sent} skeletons sent to {inbound}; clock offset "
           + (f"{offset / 1e6:.3f} ms (within {client.clock.delay_ns / 2e6:.3f})" if offset is not None else "unknown")
           + "; last state: " + ("none received" if state is None else
                                 f"{len(state.people)} people ({', '.join(p.user or 'no headset' for p in state.people)})"))
