@@ -68,6 +68,7 @@ class PosedSource(Source):
         from .imu import OrientationFilter
 
         imu = OrientationFilter() if self.pose == "imu" else None
+        last_imu_ns = None
         last_floor = None
         for frame in self.source.frames():
             if self.pose == "source":
@@ -77,6 +78,9 @@ class PosedSource(Source):
             elif imu is not None:
                 rotation = None
                 for sample in frame.imu:
+                    if last_imu_ns is not None and sample.t_ns <= last_imu_ns:
+                        continue  # a repeated or late sample: the filter integrates forward only
+                    last_imu_ns = sample.t_ns
                     rotation = imu.update(type(sample)(sample.t_ns, self.camera_from_imu @ sample.gyro_rad_s,
                                                        self.camera_from_imu @ sample.accel_m_s2))
                 if rotation is None and imu.ready:
