@@ -6,7 +6,7 @@ cd "$(dirname "$0")/.."
 python3 -m venv .venv
 . .venv/bin/activate
 python -m pip install -q --upgrade pip
-python -m pip install -q ".[test]"
+python -m pip install -q ".[test,realsense]"
 # From outside the checkout, so `import mutualmocap` is the installed package, not src/.
 (cd /tmp && python -m pytest "$OLDPWD/tests" -q)
 for config in release sanitize; do
