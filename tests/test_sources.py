@@ -410,3 +410,18 @@ def test_run_source_arguments_are_named(recording, tmp_path):
     result = run_cli("run", "--source", str(recording), "--mount", str(tmp_path / "none.toml"), "--out", str(out))
     assert result.returncode == 2 and "--mount" in result.stderr
     assert not out.exists()
+
+
+def test_the_floor_command_reads_the_mount_of_a_level_headset(tmp_path):
+    from mutualmocap.synth.scenarios import build_scenario, write_scenario
+
+    scenario = build_scenario("paper-table1", seconds=0.5, frame_rate_hz=10, axis="pitch", amplitude_deg=0)
+    path = write_scenario(scenario, tmp_path)[0]
+    result = run_cli("floor", "--source", str(path))
+    assert result.returncode == 0, result.stderr
+    import re
+
+    pitch, roll, height = (float(v) for v in re.search(r"pitched ([-+\d.]+)°.*rolled ([-+\d.]+)°, ([\d.]+) m", result.stdout).groups())
+    assert abs(pitch) < 0.5 and abs(roll) < 0.5 and abs(height - 1.0) < 0.03  # the tripod: level, 1.0 m high
+    result = run_cli("floor", "--source", str(path), "--frames", "0")
+    assert result.returncode == 2 and "--frames" in result.stderr

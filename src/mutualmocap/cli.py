@@ -157,6 +157,16 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--model", type=Path, help="tracker model file (default: the shipped one)")
     run.set_defaults(run=_run)
 
+    floor = commands.add_parser(
+        "floor", help="find the floor in a source's frames: the camera's pitch, roll and height (mount calibration)",
+        description="Finds the floor in every frame of --source (RANSAC, docs/sources.md) and prints the camera's "
+        "pitch and roll against gravity and its height above the floor, the median over the frames where it was "
+        "found. With the headset held level, these are the mount's pitch_down_deg and roll_deg (docs/mounting.md).")
+    floor.add_argument("--source", required=True, help="a recording, TUM folder, bag or RealSense source (as `run`)")
+    floor.add_argument("--frames", type=int, default=100, help="at most this many frames (default: %(default)s)")
+    floor.add_argument("--up", default="auto", help=argparse.SUPPRESS)
+    floor.set_defaults(run=_floor)
+
     export = commands.add_parser(
         "export", help="write a source in another format (TUM RGB-D)",
         description="Writes --source as a TUM RGB-D sequence folder (docs/sources.md): depth PNGs at 5000 units per "
@@ -496,6 +506,35 @@ def _run(args) -> int:
     if errors:
         print(f"mean error of the supported joints against the true ones: {np.mean(errors) * 1e3:.0f} mm "
               f"({len(errors)} joints)")
+    return 0
+
+
+def _floor(args) -> int:
+    from .geometry import camera_angles
+    from .sources import find_floor, open_source, world_from_camera_on_floor
+
+    if args.frames < 1:
+        raise ValueError(f"--frames: expected at least 1, got {args.frames}")
+    source = open_source(args.source, up="+y")
+    found = []
+    seen = 0
+    with source:
+        for frame in source.frames():
+            seen += 1
+            floor = find_floor(frame.depth_m, source.intrinsics)
+            if floor is not None:
+                pitch, _, roll = camera_angles(world_from_camera_on_floor(floor))
+                found.append((math.degrees(pitch), math.degrees(roll), floor.height_m))
+            if seen >= args.frames:
+                break
+    if not found:
+        print(f"{args.source}: no floor found in {seen} frames (point the camera so that the floor fills a fifth of the view)")
+        return 1
+    pitch, roll, height = np.median(np.array(found), axis=0)
+    spread = np.percentile(np.array(found), [10, 90], axis=0)
+    print(f"{args.source}: the floor in {len(found)} of {seen} frames; the camera is pitched {pitch:+.2f}° "
+          f"(down is +), rolled {roll:+.2f}°, {height:.3f} m above the floor "
+          f"(10-90 %: pitch {spread[0, 0]:+.2f}..{spread[1, 0]:+.2f}°, roll {spread[0, 1]:+.2f}..{spread[1, 1]:+.2f}°)")
     return 0
 
 
