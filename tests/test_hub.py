@@ -218,9 +218,10 @@ def test_a_node_with_a_skewed_clock_is_fused_on_the_hubs_time(hub):
                 node.ping()
                 node.poll(5)
             assert until(lambda: node.clock.samples >= 20, step=step)
-            # within half the quickest round trip (the pong may wait in the queue), and 5 ms
+            # within half the quickest round trip (the pong may wait in the queue), and 10 ms (on a
+            # loaded 2-core machine the quickest of 20 round trips was once 10 ms)
             error = abs(node.clock.offset_ns + skew_ns)
-            assert error <= node.clock.delay_ns / 2 + 100_000 and error < 5_000_000, (error, node.clock.delay_ns)
+            assert error <= node.clock.delay_ns / 2 + 100_000 and error < 10_000_000, (error, node.clock.delay_ns)
             node.send_pose(pose, node._clock_ns())
             node.send_skeletons([Person(1, body_of(hmd_at(0.0, 2.0, math.pi)))], node._clock_ns())
             assert until(lambda: user in hub.skeletons)
