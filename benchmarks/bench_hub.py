@@ -17,6 +17,9 @@ across a circle) every 1/HZ s, and pings once a second. One subscriber reads eve
 - ``people_min``: the fewest people a state held after the first second (N expected).
 - ``rss_mb_start``, ``rss_mb_end``: the hub's resident memory after the first second and at
   the end (growth would show here).
+- ``platform_wake_p50_ms``, ``_p99_ms``, ``_max_ms``: how late this machine wakes an idle
+  thread from a 5 ms ZeroMQ poll, measured before the hub starts: the floor under every figure
+  above (on this project's 2-vCPU virtual machine the p99 is 1–7 ms and the maximum tens of ms).
 
 No open peer ships a multi-view skeleton hub to time against; the issue's targets are p99 ≤ 5
 ms, no memory growth and no lost state update for 16 nodes at 60 Hz for 60 s.
@@ -40,6 +43,25 @@ from mutualmocap.session.hub import NodeClient, free_port_pair
 from mutualmocap.session.protocol import ProtocolError, SessionState, decode
 
 
+def _wake_lateness_ms(zmq, seconds: float = 3.0, timeout_ms: int = 5) -> tuple[float, float, float]:
+    """p50, p99 and max of how much later than asked an idle ZeroMQ poll returns, ms."""
+    context = zmq.Context()
+    socket = context.socket(zmq.SUB)
+    socket.bind("tcp://127.0.0.1:*")
+    poller = zmq.Poller()
+    poller.register(socket, zmq.POLLIN)
+    late = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        before = time.monotonic_ns()
+        poller.poll(timeout_ms)
+        late.append((time.monotonic_ns() - before) / 1e6 - timeout_ms)
+    socket.close()
+    context.term()
+    p50, p99 = np.percentile(late, [50, 99])
+    return round(float(p50), 3), round(float(p99), 3), round(float(np.max(late)), 3)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--nodes", type=int, default=16)
@@ -51,6 +73,7 @@ def main() -> int:
         parser.error("--nodes in [1, 64], --rate in (0, 240], --seconds in (0, 3600]")
     import zmq
 
+    wake = _wake_lateness_ms(zmq)
     port = free_port_pair()
     hub = subprocess.Popen([sys.executable, "-m", "mutualmocap.cli", "hub", "--port", str(port), "--rate",
                             str(args.rate), "--seconds", str(args.seconds + 3)],
@@ -130,7 +153,8 @@ def main() -> int:
               "hub_p50_ms": float(inside.group(1)) if inside else None,
               "hub_p99_ms": float(inside.group(2)) if inside else None,
               "people_min": min(people) if people else None,
-              "rss_mb_start": rss.get("start"), "rss_mb_end": rss.get("end")}
+              "rss_mb_start": rss.get("start"), "rss_mb_end": rss.get("end"),
+              "platform_wake_p50_ms": wake[0], "platform_wake_p99_ms": wake[1], "platform_wake_max_ms": wake[2]}
     text = json.dumps(result, indent=2)
     print(text)
     if args.out:

@@ -180,7 +180,8 @@ class Hub:
             wait_ms = max(0, (next_state - _now_ns()) // 1_000_000)
             if poller.poll(min(wait_ms, 50)):
                 self._read_monitors()
-                while True:
+                # drain, but never past a due tick: a burst of messages must not delay a state
+                while _now_ns() < next_state:
                     try:
                         data = self._in.recv(self._zmq.NOBLOCK)
                     except self._zmq.Again:
