@@ -332,3 +332,57 @@ def test_the_in_process_hub_refuses_what_needs_sockets(tmp_path):
     with pytest.raises(RuntimeError, match="in-process"):
         hub.run()
     hub.close()
+
+
+def test_co_location_places_a_headset_that_tracks_in_its_own_space():
+    # headset b's tracking has its own origin and heading; the hub finds b's session_from_local
+    # from the two headsets watching each other, then fuses b's data in the session's frame
+    from mutualmocap.geometry import invert_rigid, rotation_y
+
+    clock = [0]
+    hub = Hub(None, None, rate_hz=30.0, clock_ns=lambda: clock[0], colocate=True)
+    local_from_world = np.eye(4)
+    local_from_world[:3, :3] = rotation_y(math.radians(70.0))
+    local_from_world[:3, 3] = (1.5, 0.0, -2.0)
+    senders = {n: NodeMessages(n, clock_ns=lambda: clock[0]) for n in ("a", "b")}
+    rng = np.random.default_rng(0)
+    placed_at = None
+    for k in range(12 * 30):
+        clock[0] = t = k * 33_333_333
+        sway = 0.15 * math.sin(2 * math.pi * 0.2 * k / 30)
+        a = hmd_at(sway, -1.0, 0.0)
+        b = hmd_at(-sway, 1.0, math.pi)
+        if k == 0:
+            for sender in senders.values():
+                hub.receive(sender.hello(), t)
+        hub.receive(senders["a"].pose(a, t), t)
+        hub.receive(senders["b"].pose(local_from_world @ b, t), t)
+        seen_by_a = body_of(b) + rng.normal(0, 0.02, (15, 3))        # in the session (a's space)
+        seen_by_b = body_of(a) + rng.normal(0, 0.02, (15, 3))        # in the world, then b's space
+        hub.receive(senders["a"].skeletons([Person(1, seen_by_a)], t), t)
+        hub.receive(senders["b"].skeletons([Person(1, seen_by_b @ local_from_world[:3, :3].T + local_from_world[:3, 3])], t), t)
+        state = hub.tick(t)
+        if placed_at is None and hub.colocator.placed("b"):
+            placed_at = t / 1e9
+        if placed_at is None:  # b's data stays out of the fusion until b is placed
+            assert "b" not in {p.user for p in state.people}
+    hub.close()
+    assert hub.colocator.reference == "a" and placed_at is not None and placed_at <= 6.0
+    estimate, truth = hub.colocator.session_from_local["b"], invert_rigid(local_from_world)
+    yaw_error = math.degrees(math.acos(np.clip((np.trace(estimate[:3, :3].T @ truth[:3, :3]) - 1) / 2, -1, 1)))
+    head_local = (local_from_world @ b)[:3, 3]
+    position_error = np.linalg.norm(estimate[:3, :3] @ head_local + estimate[:3, 3] - b[:3, 3])
+    assert yaw_error < 1.0 and position_error < 0.03, (yaw_error, position_error)
+    b_person = next(p for p in state.people if p.user == "b")
+    assert np.linalg.norm(b_person.joints[0] - head_from_headset(b)[...]) < 0.03  # b's head, in the session
+    assert np.linalg.norm(b_person.joints[1:] - seen_by_a[1:], axis=1).mean() < 0.06  # a's view of b's body
+
+
+def test_a_restarted_headset_is_placed_again():
+    from mutualmocap.session.colocation import Colocator
+
+    colocator = Colocator()
+    colocator.reference, colocator.session_from_local = "a", {"a": np.eye(4), "b": np.eye(4)}
+    colocator.restart("b")
+    colocator.restart("a")  # the reference's space is the session's: it stays
+    assert not colocator.placed("b") and colocator.placed("a")

@@ -55,14 +55,17 @@ def _streams(scenario: str, seed: int, seconds: float, frame_rate_hz: float, bod
 def evaluate_fusion(scenario: str = "group", *, seed: int = 0, seconds: float = 3.0, frame_rate_hz: float = 15.0,
                     body_assets=None) -> dict:
     """Runs ``scenario`` (``face-to-face`` or ``group``) and returns {frames, observations,
-    association_correct, association_share, fused_mm, best_single_mm, mean_single_mm,
-    multi_view_frames, fused_better_share}."""
+    association_correct, association_share, fused_mm, best_single_mm (per frame, the observer
+    that was best in that frame: an oracle), mean_single_mm, best_observer_mm (per person, the
+    one observer best over the run) with fused_on_best_observer_frames_mm (the fused skeleton
+    over that observer's frames), multi_view_frames, fused_better_share}."""
     streams = _streams(scenario, seed, seconds, frame_rate_hz, body_assets)
     fusion = SessionFusion()
     wearer_of = {user: wearer for user, wearer, _ in streams}
     user_of = {wearer: user for user, wearer in wearer_of.items()}
     correct = total = 0
     fused_errors, best_single, mean_single, better = [], [], [], []
+    by_observer: dict = {}  # (person, observer) -> [(fused mm, that observer's mm)] per multi-view frame
     for k in range(len(streams[0][2])):
         truth = streams[0][2][k][0].joints_in_world  # {person id: (15, 3)}, the same for every camera
         headsets = {user: frames[k][2] for user, _, frames in streams}
@@ -98,7 +101,20 @@ def evaluate_fusion(scenario: str = "group", *, seed: int = 0, seconds: float = 
             best_single.append(min(singles))
             mean_single.append(float(np.mean(singles)))
             better.append(fused < float(np.mean(singles)))
+            for o, single in zip(mine, singles):
+                by_observer.setdefault((pid, o.observer), []).append((fused, single))
+    # the best single observer of each person: the one with the lowest mean error over the
+    # multi-view frames it saw them in (at least 3); the fused skeleton over those same frames
+    best_observer, fused_on_best = [], []
+    for pid in {pid for pid, _ in by_observer}:
+        candidates = [rows for (who, _), rows in by_observer.items() if who == pid and len(rows) >= 3]
+        if candidates:
+            rows = min(candidates, key=lambda r: np.mean([single for _, single in r]))
+            best_observer.extend(single for _, single in rows)
+            fused_on_best.extend(fused for fused, _ in rows)
     return {"scenario": scenario, "seed": seed, "frames": len(streams[0][2]), "observations": total,
+            "best_observer_mm": round(float(np.mean(best_observer)), 1) if best_observer else None,
+            "fused_on_best_observer_frames_mm": round(float(np.mean(fused_on_best)), 1) if fused_on_best else None,
             "association_correct": correct, "association_share": round(correct / total, 4) if total else None,
             "multi_view_frames": len(fused_errors),
             "fused_mm": round(float(np.mean(fused_errors)), 1) if fused_errors else None,

@@ -32,7 +32,8 @@ from collections import Counter, deque
 import numpy as np
 
 from .clock import ClockSync
-from .fusion import Observation, SessionFusion
+from .colocation import Colocator
+from .fusion import HEAD, Observation, SessionFusion, head_from_headset
 from .recorder import INBOUND, OUTBOUND
 from .protocol import (ClockPing, ClockPong, HeadsetPose, Heartbeat, Hello, ObservedPerson, PersonState,
                        ProtocolError, SessionState, Skeletons, decode, encode)
@@ -71,9 +72,10 @@ class Hub:
 
     def __init__(self, inbound: str | None = "tcp://127.0.0.1:*", outbound: str | None = "tcp://127.0.0.1:*", *,
                  rate_hz: float = 60.0, fresh_ns: int = 200_000_000, record=None, keys=None, sinks=(),
-                 clock_ns=None):
+                 clock_ns=None, colocate: bool = False):
         """inbound, outbound: both None for the in-process mode. clock_ns: the hub's clock, ns
-        (default: this machine's monotonic clock)."""
+        (default: this machine's monotonic clock). colocate: every headset tracks in a space of
+        its own, placed in the session's by :class:`~.colocation.Colocator`."""
         from .recorder import SessionRecorder
 
         if not (isinstance(rate_hz, (int, float)) and 0 < rate_hz <= 1000):
@@ -87,6 +89,8 @@ class Hub:
         self.period_ns = int(1e9 / rate_hz)
         self.fresh_ns = int(fresh_ns)
         self.fusion = SessionFusion()
+        self.colocator = Colocator() if colocate else None
+        self._colocated_seq: dict[str, int] = {}  # node -> the last skeletons' seq used for co-location
         self.nodes: dict[str, dict] = {}       # node -> {hello, last_seen_ns, seq}
         self.headsets: dict[str, tuple[int, np.ndarray]] = {}
         self.skeletons: dict[str, Skeletons] = {}
@@ -225,6 +229,8 @@ class Hub:
         node["last_seen_ns"] = received_ns
         if isinstance(message, Hello):
             node["hello"] = message
+            if self.colocator is not None:
+                self.colocator.restart(message.node)
         elif isinstance(message, ClockPing):
             self._send(ClockPong(HUB_ID, self._next_seq(), self._now_ns(), ping_node=message.node, ping_seq=message.seq,
                                  t0_ns=message.t_ns, t1_ns=received_ns))
@@ -251,14 +257,34 @@ class Hub:
 
     def state(self, t_ns: int) -> SessionState:
         """The fused state at ``t_ns`` (hub clock) from what is fresh."""
-        observations = [Observation(node, p.track_id, s.capture_t_ns, p.joints, p.confidence, p.supported)
-                        for node, s in self.skeletons.items() if t_ns - s.capture_t_ns <= self.fresh_ns
-                        for p in s.people]
+        skeletons = {node: s for node, s in self.skeletons.items() if t_ns - s.capture_t_ns <= self.fresh_ns}
         headsets = {node: pose for node, (when, pose) in self.headsets.items()
                     if t_ns - when <= 5 * self.fresh_ns and self._has_headset(node)}
+        if self.colocator is not None:
+            skeletons, headsets = self._colocate(t_ns, skeletons, headsets)
+        observations = [Observation(node, p.track_id, s.capture_t_ns, joints, p.confidence, p.supported)
+                        for node, s in skeletons.items() for p, joints in zip(s.people, _joints_of(s))]
         people = self.fusion.update(t_ns, observations, headsets)
         return SessionState(HUB_ID, self._next_seq(), self._now_ns(), state_t_ns=t_ns,
                             people=tuple(PersonState(p.person, p.user, p.joints, p.confidence, p.seen) for p in people))
+
+    def _colocate(self, t_ns: int, skeletons: dict, headsets: dict) -> tuple[dict, dict]:
+        """Co-location: new observations feed the colocator; what comes from placed nodes is
+        moved into the session's frame, and what comes from the others is left out."""
+        new = {node: s for node, s in skeletons.items() if self._colocated_seq.get(node) != s.seq}
+        if new:
+            for node, s in new.items():
+                self._colocated_seq[node] = s.seq
+            heads = {node: head_from_headset(pose) for node, pose in headsets.items()}
+            seen = {node: [p.joints[HEAD] for p in s.people] for node, s in new.items()}
+            for node in self.colocator.observe(t_ns, heads, seen):
+                fit = self.colocator.fits[node]
+                log.info("hub: %s placed in the session from %d of %d pairs (rms %.1f cm)", node, fit["kept"],
+                         fit["pairs"], fit["rms_m"] * 100)
+        placed = self.colocator.session_from_local
+        moved_headsets = {node: placed[node] @ pose for node, pose in headsets.items() if node in placed}
+        moved = {node: _Moved(s, placed[node]) for node, s in skeletons.items() if node in placed}
+        return moved, moved_headsets
 
     def lateness_ms(self, percentile: float) -> float | None:
         """A percentile of how late states went out after their ticks, ms (None before any)."""
@@ -289,6 +315,23 @@ class Hub:
         self.refused[kind] += 1
         if self.refused[kind] == 1:
             log.warning("hub: refused a message (%s): %s; further ones are counted, not logged", kind, detail)
+
+
+def _joints_of(skeletons) -> list[np.ndarray]:
+    """The joints of every person of a Skeletons message, in the session's frame."""
+    if isinstance(skeletons, _Moved):
+        R, t = skeletons.session_from_local[:3, :3], skeletons.session_from_local[:3, 3]
+        return [p.joints @ R.T + t for p in skeletons.people]
+    return [p.joints for p in skeletons.people]
+
+
+class _Moved:
+    """A Skeletons message from a node placed by co-location: its joints are moved by
+    ``session_from_local`` when read (:func:`_joints_of`)."""
+
+    def __init__(self, skeletons, session_from_local: np.ndarray):
+        self.capture_t_ns, self.people, self.seq = skeletons.capture_t_ns, skeletons.people, skeletons.seq
+        self.session_from_local = session_from_local
 
 
 class NodeMessages:
