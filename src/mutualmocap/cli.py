@@ -229,6 +229,8 @@ def _parser() -> argparse.ArgumentParser:
                      "127.0.0.1: person k of each state to PORT+k (VSeeFace, EVMC4U; VMC's port is 39539)")
     hub.add_argument("--keys", type=Path, help="session keys folder (`mutualmocap keys`): CurveZMQ encryption, and "
                      "only nodes with the key get in; required to listen beyond loopback")
+    hub.add_argument("--colocate", action="store_true", help="every headset tracks in a space of its own: place each "
+                     "in the first headset's space from the headsets watching each other (docs/fusion.md)")
     hub.set_defaults(run=_hub)
 
     keys = commands.add_parser(
@@ -634,7 +636,8 @@ def _hub(args) -> int:
         except ValueError as error:
             raise ValueError(_flag_names(str(error), {"base_port": "--vmc"})) from None
     try:
-        hub = Hub(inbound, outbound, rate_hz=args.rate, record=args.record, keys=args.keys, sinks=sinks)
+        hub = Hub(inbound, outbound, rate_hz=args.rate, record=args.record, keys=args.keys, sinks=sinks,
+                  colocate=args.colocate)
     except Exception as error:  # zmq.ZMQError: the port is taken
         if type(error).__name__ == "ZMQError":
             raise OSError(f"--port: could not listen on {inbound} and {outbound}: {error}") from None
@@ -650,7 +653,12 @@ def _hub(args) -> int:
             state = hub.last_state
             people = "no state yet" if state is None else f"{len(state.people)} people in the state"
             refused = ", ".join(f"{k} {v}" for k, v in sorted(hub.refused.items())) or "none"
-            print(f"hub: {len(hub.nodes)} nodes, {people}, {hub.states_sent} states sent, refused: {refused}",
+            placement = ""
+            if hub.colocator is not None:
+                placed = [f"{n} (rms {f['rms_m'] * 100:.1f} cm)" for n, f in sorted(hub.colocator.fits.items())]
+                placement = (f", session space: {hub.colocator.reference or 'none yet'}'s, placed: "
+                             + (", ".join(placed) or "none yet"))
+            print(f"hub: {len(hub.nodes)} nodes, {people}, {hub.states_sent} states sent, refused: {refused}{placement}",
                   flush=True)
     except KeyboardInterrupt:
         pass
