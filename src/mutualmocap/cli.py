@@ -656,8 +656,8 @@ def _hub(args) -> int:
             placement = ""
             if hub.colocator is not None:
                 placed = [f"{n} (rms {f['rms_m'] * 100:.1f} cm)" for n, f in sorted(hub.colocator.fits.items())]
-                placement = (f", session space: {hub.colocator.reference or 'none yet'}'s, placed: "
-                             + (", ".join(placed) or "none yet"))
+                space = f"{hub.colocator.reference}'s" if hub.colocator.reference else "the first headset's, none yet"
+                placement = f", session space: {space}, placed: " + (", ".join(placed) or "none yet")
             print(f"hub: {len(hub.nodes)} nodes, {people}, {hub.states_sent} states sent, refused: {refused}{placement}",
                   flush=True)
     except KeyboardInterrupt:
