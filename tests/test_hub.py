@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import threading
+from pathlib import Path
 import time
 
 import numpy as np
@@ -134,8 +135,9 @@ def test_hub_and_two_nodes_from_the_command_line(tmp_path):
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         time.sleep(1.0)
+        view = ["--rrd", str(tmp_path / "headset1.rrd")]  # one node also logs its view to rerun
         nodes = [subprocess.Popen([sys.executable, "-m", "mutualmocap.cli", "node", "--source", str(tmp_path / f"headset{k}.mcap"),
-                                   "--hub", f"tcp://127.0.0.1:{port}", "--realtime"],
+                                   "--hub", f"tcp://127.0.0.1:{port}", "--realtime", *(view if k == 1 else [])],
                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for k in (1, 2)]
         outputs = [n.communicate(timeout=60) for n in nodes]
         for node, (out, err) in zip(nodes, outputs):
@@ -146,6 +148,11 @@ def test_hub_and_two_nodes_from_the_command_line(tmp_path):
         hub.kill()
     assert hub.returncode == 0, err
     assert "nodes: headset1, headset2" in out and "refused: none" in out, out
+    rerun = Path(sys.executable).parent / "rerun"
+    if rerun.exists():  # read back by rerun itself
+        printed = subprocess.run([str(rerun), "rrd", "print", str(tmp_path / "headset1.rrd")], capture_output=True,
+                                 text=True, check=True).stdout
+        assert "/world/headset1/camera/depth" in printed and "/world/headset1/base/depth" in printed
 
 
 def test_hub_and_node_bad_arguments(tmp_path):

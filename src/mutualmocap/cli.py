@@ -281,6 +281,9 @@ def _parser() -> argparse.ArgumentParser:
                       help="the correction (default: %(default)s)")
     node.add_argument("--realtime", action="store_true", help="pace the frames at the recording's times")
     node.add_argument("--keys", type=Path, help="the session's keys folder, when the hub uses keys")
+    node.add_argument("--rrd", type=Path, help="also log this node's view to a rerun file: its camera, raw and "
+                      "corrected depth, the people it tracks (docs/view.md; not overwritten)")
+    node.add_argument("--spawn-viewer", action="store_true", help="also stream this node's view to a rerun viewer")
     node.set_defaults(run=_node)
 
     sensors = commands.add_parser("sensors", help="list the built-in sensor profiles")
@@ -794,8 +797,15 @@ def _node(args) -> int:
     if args.keys is not None and not args.keys.is_dir():
         raise FileNotFoundError(f"--keys: expected a folder of session keys, {args.keys} is not a folder")
     inbound, outbound = f"tcp://{host}:{port}", f"tcp://{host}:{int(port) + 1}"
+    if args.rrd is not None and args.rrd.exists():
+        raise FileExistsError(f"--rrd: {args.rrd} exists; choose another name (a view is never overwritten)")
     source, mount = _open_posed_source(args)
     metadata = getattr(source.source, "metadata", {})
+    view = None
+    if args.rrd is not None or args.spawn_viewer:
+        from .session.view import RerunView
+
+        view = RerunView(save=args.rrd, spawn=args.spawn_viewer, application_id=f"mutualmocap node {source.node_id}")
     # a worn camera: a synthetic recording's wearer (its headset's mount is the synthetic one), or --mount
     worn = mount is not None or metadata.get("wearer") is not None
     camera_from_hmd = invert_rigid(mount if mount is not None else camera_mount())
@@ -832,12 +842,21 @@ def _node(args) -> int:
                     client.send_pose(frame.world_from_camera @ camera_from_hmd, now)
                 client.send_skeletons(result.people, now)
                 sent += len(result.people)
+                if view is not None:
+                    _log_node_view(view, source.node_id, K, frame, depth, result)
                 client.poll(0)
                 frames += 1
         client.poll(300)
+    except BaseException:
+        if view is not None:
+            view.abort()
+            view = None
+        raise
     finally:
         progress.finish()
         client.close()
+        if view is not None:
+            view.close()
     state = client.state
     offset = client.clock.offset_ns
     skipped = source.stats["without_pose"]
@@ -847,6 +866,18 @@ def _node(args) -> int:
           + "; last state: " + ("none received" if state is None else
                                 f"{len(state.people)} people ({', '.join(p.user or 'no headset' for p in state.people)})"))
     return 0
+
+
+def _log_node_view(view, node_id: str, K, frame, depth, result) -> None:
+    """One frame of a node in rerun: the camera with its raw depth, the Base with the corrected
+    depth, the people tracked there (labelled by track)."""
+    from .session.view import NodeTrack
+
+    view.set_time(frame.timestamp_ns)
+    view.camera(node_id, "camera", K, frame.world_from_camera, depth)
+    view.camera(node_id, "base", K, result.world_from_base, result.depth_m)
+    view.people([NodeTrack(p.track_id, f"{node_id} track {p.track_id}", p.joints_in_world, p.supported)
+                 for p in result.people])
 
 
 def _train(args) -> int:

@@ -27,7 +27,7 @@ import numpy as np
 from ..camera import Intrinsics
 from ..skeleton import BONES, JOINT_INDEX
 
-__all__ = ["RerunView", "person_colour", "view_session", "view_recording", "view_hub"]
+__all__ = ["RerunView", "NodeTrack", "person_colour", "view_session", "view_recording", "view_hub"]
 
 _BONE_PAIRS = np.array([(JOINT_INDEX[a], JOINT_INDEX[b]) for a, b in BONES])
 _UNSEEN = (150, 150, 150)
@@ -185,7 +185,7 @@ def view_recording(path, view: RerunView, condition: str = "transform+fill", pro
         view.camera(recording.node_id, "camera", K, frame.world_from_camera, frame.depth_m)
         if condition != "naive":
             view.camera(recording.node_id, "base", K, result.world_from_base, result.depth_m)
-        view.people([_Shown(p.track_id, f"{recording.node_id} track {p.track_id}", p.joints_in_world, p.supported)
+        view.people([NodeTrack(p.track_id, f"{recording.node_id} track {p.track_id}", p.joints_in_world, p.supported)
                      for p in result.people])
         view.truth(frame.joints_in_world)
         counts["frames"] += 1
@@ -236,8 +236,8 @@ def view_hub(endpoint: str, view: RerunView, seconds: float | None = None, keys=
     return counts
 
 
-class _Shown:
-    """A person for :meth:`RerunView.people` from a node's track."""
+class NodeTrack:
+    """A person for :meth:`RerunView.people` from a node's track (its id as the person)."""
 
     def __init__(self, person: int, user: str, joints, seen):
         self.person, self.user, self.joints, self.seen = person, user, joints, seen
