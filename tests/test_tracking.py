@@ -384,3 +384,22 @@ def test_cli_train_uniform_pixels_is_recorded(tmp_path):
 def test_cli_train_out_in_a_missing_folder(tmp_path):
     result = run_cli("train", "--out", str(tmp_path / "no" / "m.mmtrack"))
     assert result.returncode == 2 and "--out" in result.stderr
+
+
+def test_the_torso_is_put_where_it_is_defined_from_the_neck_and_hips():
+    from mutualmocap.tracking.body_tracker import _derive_torso
+
+    names = list(mm.JOINT_NAMES)
+    joints = np.full((15, 3), np.nan)
+    confidence = np.zeros(15)
+    joints[names.index("neck")] = (0.0, 1.5, 2.0)
+    joints[names.index("left_hip")] = (0.1, 0.9, 2.1)
+    joints[names.index("right_hip")] = (-0.1, 0.9, 1.9)
+    confidence[[names.index("neck"), names.index("left_hip"), names.index("right_hip")]] = (0.9, 0.5, 0.7)
+    kept = joints.copy()
+    kept[names.index("right_hip")] = np.nan
+    _derive_torso(kept, confidence.copy())
+    assert np.isnan(kept[names.index("torso")]).all()  # without both hips the torso keeps its own
+    _derive_torso(joints, confidence)
+    np.testing.assert_allclose(joints[names.index("torso")], (0.0, 1.2, 2.0))
+    assert confidence[names.index("torso")] == 0.5  # none of its own: the weakest of the three

@@ -72,6 +72,25 @@ _PARENT = {JOINT_INDEX[b]: JOINT_INDEX[a] for a, b in BONES}
 _ROOT_FIRST = ("torso",) + tuple(b for _, b in BONES)  # parents before children
 
 
+_TORSO, _NECK = JOINT_INDEX["torso"], JOINT_INDEX["neck"]
+_HIPS = [JOINT_INDEX["left_hip"], JOINT_INDEX["right_hip"]]
+
+
+def _derive_torso(joints: np.ndarray, confidence: np.ndarray) -> None:
+    """The torso joint is defined as halfway between the neck and the middle of the hips
+    (mutualmocap.skeleton), and that is where it is put when the neck and both hips were found:
+    the torso parts' own mode is a poor estimate (their pixels spread over the whole trunk), and
+    the middle of the hips is right even when the forest swaps left and right. On held-out
+    images this took the torso from AP 0.64 and 84 mm to 0.80 and 55 mm (docs/model-card.md).
+    In place; the confidence is the torso's own, or the weakest of the three when it had none."""
+    parts = [_NECK] + _HIPS
+    if not np.isfinite(joints[parts]).all():
+        return
+    joints[_TORSO] = 0.5 * (joints[_NECK] + joints[_HIPS].mean(axis=0))
+    if not confidence[_TORSO] > 0:
+        confidence[_TORSO] = confidence[parts].min()
+
+
 @dataclass
 class TrackedPerson:
     """One person in one frame. joints: (15, 3) metres in the input camera frame, in
@@ -179,7 +198,9 @@ class BodyTracker(Tracker):
             proposer.propose(depth_m, labels, s.id, *s.box, joints, confidence)
             joints = joints.astype(np.float64)
             joints[:, 1] += self._vertical_offset  # NaN (no vote) stays NaN
-            found.append((s, joints, confidence.astype(np.float64)))
+            confidence = confidence.astype(np.float64)
+            _derive_torso(joints, confidence)
+            found.append((s, joints, confidence))
         return labels, found
 
     def track(self, depth_m, intrinsics: Intrinsics, timestamp_ns: int) -> list[TrackedPerson]:
