@@ -961,10 +961,13 @@ class _Progress:
         if not self.live or (now - self.shown < 0.1 and done < total):
             return
         self.shown = now
-        width = 30
-        filled = int(width * done / max(total, 1))
         rate = done / max(now - self.start, 1e-9)
-        left = (total - done) / rate if rate > 0 else 0.0
+        if total <= 0:  # a live source: no end to show
+            print(f"\r{self.label}: {done} {self.unit}, {rate:.0f} {self.unit}/s ", end="", file=sys.stderr, flush=True)
+            return
+        width = 30
+        filled = min(width, int(width * done / total))
+        left = max(total - done, 0) / rate if rate > 0 else 0.0
         print(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] {done}/{total} "
               f"{rate:.0f} {self.unit}/s, {left:.0f} s left ", end="", file=sys.stderr, flush=True)
 
