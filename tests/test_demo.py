@@ -50,6 +50,7 @@ def test_demo_writes_every_output(demo):
     assert len(bvh) == 2 and all(re.fullmatch(r"person\d+_headset\d\.bvh", n) for n in bvh)
     assert not list(out.glob(".*partial"))  # nothing half-written left behind
     assert "naive" in stdout and "transform+fill" in stdout and "report.html" in stdout
+    assert stdout.startswith("head motion: ")
 
 
 def test_the_summary_holds_the_three_conditions_and_the_session(demo):
@@ -140,6 +141,7 @@ def test_view_bad_arguments(demo, tmp_path):
     (["--seed", "-1"], "--seed"),
     (["--mocap", "/nonexistent/mocap"], "--mocap"),
     (["--body-assets", "/nonexistent/assets"], "--body-assets"),
+    (["--head-traces", "/nonexistent/traces"], "--head-traces"),
 ])
 def test_demo_bad_arguments_name_them_and_write_nothing(tmp_path, args, message):
     out = tmp_path / "demo"
@@ -160,10 +162,14 @@ def test_demo_out_is_a_file(tmp_path):
 @pytest.mark.skipif(not (DATA / "mocap" / "cmu").is_dir() or not (DATA / "bodymodel" / "makehuman").is_dir(),
                     reason=f"the CMU clips or the MakeHuman assets are not under {DATA} (shared data absent)")
 def test_demo_with_the_real_motion_and_bodies(tmp_path):
+    traces = DATA / "headtraces" / "multiviewpoint360"
     result = run_cli("demo", "--out", str(tmp_path), "--seconds", "1.5", "--frame-rate", "10",
-                     "--mocap", str(DATA / "mocap" / "cmu"), "--body-assets", str(DATA / "bodymodel" / "makehuman"))
+                     "--mocap", str(DATA / "mocap" / "cmu"), "--body-assets", str(DATA / "bodymodel" / "makehuman"),
+                     "--head-traces", str(traces))
     assert result.returncode == 0, result.stderr
+    assert f"real head traces from {traces}" in result.stdout
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["scenario"]["mocap"].endswith("cmu") and summary["scenario"]["body_assets"].endswith("makehuman")
+    assert summary["scenario"]["head_traces"] == str(traces)
     assert summary["session"]["association_share"] >= 0.9
     assert len(list(tmp_path.glob("*.bvh"))) == 2

@@ -51,8 +51,9 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--mocap", type=Path, help="a folder of CMU BVH clips, e.g. ../shared/data/mocap/cmu (default: built-in motion)")
     demo.add_argument("--body-assets", type=Path, help="the MakeHuman assets folder, e.g. ../shared/data/bodymodel/makehuman "
                       "(default: built-in capsule bodies)")
-    demo.add_argument("--head-traces", type=Path, help="real head-orientation traces to shake the headsets with, "
-                      "e.g. ../shared/data/headtraces/multiviewpoint360 (default: the motion's own head)")
+    demo.add_argument("--head-traces", default="auto", help="real head-orientation traces to shake the headsets with: "
+                      "a folder, `auto` (../shared/data/headtraces/multiviewpoint360 when it is there, else the built-in "
+                      "head motion; the default) or `none` (the built-in head motion)")
     demo.set_defaults(run=_demo)
 
     correct = commands.add_parser(
@@ -992,10 +993,16 @@ def _demo(args) -> int:
             bars[stage] = _Progress(labels[stage], unit="steps" if stage == "report" else "frames")
         bars[stage](done, total)
 
+    head_traces = None if args.head_traces == "none" else Path(args.head_traces)
+    if args.head_traces == "auto":
+        shared = Path("..") / "shared" / "data" / "headtraces" / "multiviewpoint360"
+        head_traces = shared if shared.is_dir() else None
+    print("head motion: " + (f"real head traces from {head_traces}" if head_traces is not None
+                             else "built-in (the conversation motion's own head)"), flush=True)
     start = time.perf_counter()
     try:
         summary = run_demo(args.out, seconds=args.seconds, frame_rate_hz=args.frame_rate, seed=args.seed,
-                           mocap=args.mocap, body_assets=args.body_assets, head_traces=args.head_traces,
+                           mocap=args.mocap, body_assets=args.body_assets, head_traces=head_traces,
                            progress=progress)
     finally:
         for bar in bars.values():

@@ -146,7 +146,10 @@ def run_demo(out, *, seconds: float = 6.0, frame_rate_hz: float = 30.0, seed: in
 
     from .io.bvh_writer import write_session_bvh
 
-    bvh = write_session_bvh(session["states"], out)
+    # one BVH per user (headset wearer): a person without a headset here is a false track (a
+    # cabinet taken for someone); it is counted in the summary instead
+    users_only = [(t, {pid: entry for pid, entry in present.items() if entry[0]}) for t, present in session["states"]]
+    bvh = write_session_bvh(users_only, out)
     summary = _summary(scenario, scores, session, threshold_px, frame_count, hub)
     summary["outputs"] = sorted([p.name for p in bvh] + list(DEMO_OUTPUTS))
     figures = _figures(out, examples, summary, session, K)
@@ -245,6 +248,8 @@ def _summary(scenario, scores: dict, session: dict, threshold_px: float, frames:
         "scenario": {"name": scenario.name, **{k: v for k, v in scenario.parameters.items()}},
         "frames": frames, "threshold_px": threshold_px, "conditions": conditions,
         "session": {"states": hub.states_sent, "association_share": None if associated is None else round(associated, 4),
+                    "people_without_headset": len({pid for _, present in session["states"]
+                                                   for pid, (user, _) in present.items() if not user}),
                     "fused_error_mm": round(float(np.mean(session["fused_mm"])), 1) if session["fused_mm"] else None,
                     "refused_messages": dict(hub.refused)},
     }
@@ -268,6 +273,9 @@ def format_summary(summary: dict) -> str:
     fused = "--" if s["fused_error_mm"] is None else f"{s['fused_error_mm']:.0f} mm"
     lines.append(f"hub: {s['states']} states; each headset's user found in {share} of them; fused body error {fused} "
                  "(joints some camera saw, the head from the headset)")
+    if s["people_without_headset"]:
+        lines.append(f"hub: {s['people_without_headset']} other people tracked for a while (nobody without a headset is "
+                     "in this scene: false tracks, furniture taken for a person); no BVH is written for them")
     if s["refused_messages"]:
         lines.append("hub refused: " + ", ".join(f"{k} {v}" for k, v in s["refused_messages"].items()))
     return "\n".join(lines)
@@ -399,7 +407,8 @@ def _write_report(out: Path, summary: dict, figures: list[tuple[Path, str]]) -> 
              f"<p>This session is synthetic: {summary['frames']} frames per headset at "
              f"{summary['scenario']['frame_rate_hz']:g} frames/s, rendered with a structured-light sensor model "
              f"(bodies: {html.escape(summary['scenario']['body_assets'] or 'built-in capsules')}; motion: "
-             f"{html.escape(summary['scenario']['mocap'] or 'built-in conversation motion')}).</p>",
+             f"{html.escape(summary['scenario']['mocap'] or 'built-in conversation motion')}; head motion: "
+             f"{html.escape(summary['scenario']['head_traces'] or 'the motion’s own')}).</p>",
              "<h2>The three conditions</h2><table><tr><th>condition</th>"
              + "".join(f"<th>{html.escape(j.replace('_', ' '))} over {summary['threshold_px']:g} px</th>" for j in PAPER_JOINTS)
              + "<th>mean 3-D error</th><th>frames/s</th></tr>"]
