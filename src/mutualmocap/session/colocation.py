@@ -98,8 +98,9 @@ class Colocator:
     Wrong pairs (several unplaced headsets, someone without a headset, a mis-track) are what
     :func:`colocate`'s RANSAC rejects. A headset is placed once ``min_pairs`` pairs span
     ``min_span_s`` seconds and the fit keeps half of them within ``max_rms_m``; it is refitted
-    over the last ``window_s`` every ``refit_s`` until then and every 5 ``refit_s`` after, so the
-    estimate keeps improving (and follows a headset whose tracking drifts). Until it is
+    over the last ``window_s``, every ``refit_s`` while that window fills and every 5
+    ``refit_s`` after, so the estimate keeps improving (and follows a headset whose tracking
+    drifts). Until it is
     placed, a headset's own data stays out of the fusion (it would be in the wrong frame). A
     hello (a restarted node: its tracking's origin may have moved) places it again."""
 
@@ -147,7 +148,9 @@ class Colocator:
         for node, pairs in self._pairs.items():
             while pairs and t_ns - pairs[0][0] > self.window_ns:
                 pairs.popleft()
-            every = self.refit_ns if not self.placed(node) else 5 * self.refit_ns
+            # every refit_s while the window fills, then every 5 refit_s
+            filling = not self.placed(node) or (pairs and t_ns - pairs[0][0] < self.window_ns - self.refit_ns)
+            every = self.refit_ns if filling else 5 * self.refit_ns
             if (node not in heads or len(pairs) < self.min_pairs or t_ns - pairs[0][0] < self.min_span_ns
                     or t_ns - self._last_fit_ns.get(node, -every) < every):
                 continue

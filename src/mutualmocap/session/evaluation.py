@@ -126,38 +126,52 @@ def evaluate_fusion(scenario: str = "group", *, seed: int = 0, seconds: float = 
 def evaluate_colocation(*, seed: int = 0, seconds: float = 10.0, frame_rate_hz: float = 15.0, body_assets=None,
                         offset_yaw_deg: float = 70.0, offset_m=(1.5, 0.0, -2.0)) -> dict:
     """Face to face, headset 2 tracking in a space of its own (``local_from_world``: a turn of
-    ``offset_yaw_deg`` about +Y and a shift of ``offset_m``); its ``session_from_local`` from
-    the two headsets watching each other for ``seconds`` (the session's frame is headset 1's),
-    against the truth: {pairs, kept, rms_m, yaw_error_deg, position_error_m (at the users'
-    heads)}."""
-    from .colocation import colocate
-    from .fusion import HEAD, head_from_headset
+    ``offset_yaw_deg`` about +Y and a shift of ``offset_m``), through the hub's own co-location
+    (an in-process ``Hub(colocate=True)``: headset 1's space is the session's): headset 2's
+    ``session_from_local`` after ``seconds`` against the truth: {pairs, kept, rms_m (of the last
+    fit), placed_after_s, yaw_error_deg, position_error_m (at the users' heads)}."""
+    from .fusion import head_from_headset
+    from .hub import Hub, NodeMessages
 
     streams = _streams("face-to-face", seed, seconds, frame_rate_hz, body_assets)
-    (user_a, wearer_a, frames_a), (user_b, wearer_b, frames_b) = streams
+    (user_a, _, frames_a), (user_b, _, frames_b) = streams
     angle = np.radians(offset_yaw_deg)
     local_from_world = np.eye(4)
     local_from_world[:3, :3] = [[np.cos(angle), 0.0, np.sin(angle)], [0.0, 1.0, 0.0], [-np.sin(angle), 0.0, np.cos(angle)]]
     local_from_world[:3, 3] = offset_m
 
-    def to_local(points):
-        return points @ local_from_world[:3, :3].T + local_from_world[:3, 3]
+    class _Local:  # a NodePerson seen by headset 2, in its own space
+        def __init__(self, p):
+            self.track_id, self.confidence, self.supported = p.track_id, p.confidence, p.supported
+            self.joints_in_world = p.joints_in_world @ local_from_world[:3, :3].T + local_from_world[:3, 3]
 
-    local, session = [], []
-    for (frame_a, seen_a, hmd_a), (frame_b, seen_b, hmd_b) in zip(frames_a, frames_b):
-        # A sees B: B's head in the session (A's frame) against B's own report (B's frame)
-        for p in seen_a.people:
-            session.append(p.joints_in_world[HEAD])
-            local.append(to_local(head_from_headset(hmd_b)))
-        # B sees A: A's head in B's frame against A's own report (the session's)
-        for p in seen_b.people:
-            local.append(to_local(p.joints_in_world[HEAD]))
-            session.append(head_from_headset(hmd_a))
-    transform, fit = colocate(np.array(local), np.array(session))
+    clock = [0]
+    hub = Hub(None, None, rate_hz=frame_rate_hz, clock_ns=lambda: clock[0], colocate=True)
+    senders = {u: NodeMessages(u, clock_ns=lambda: clock[0]) for u in (user_a, user_b)}
+    placed_after = None
+    try:
+        for sender in senders.values():
+            hub.receive(sender.hello(), 0)
+        for (frame_a, seen_a, hmd_a), (frame_b, seen_b, hmd_b) in zip(frames_a, frames_b):
+            clock[0] = t = int(frame_a.timestamp_ns)
+            hub.receive(senders[user_a].pose(hmd_a, t), t)
+            hub.receive(senders[user_b].pose(local_from_world @ hmd_b, t), t)
+            hub.receive(senders[user_a].skeletons(seen_a.people, t), t)
+            hub.receive(senders[user_b].skeletons([_Local(p) for p in seen_b.people], t), t)
+            hub.tick(t)
+            if placed_after is None and hub.colocator.placed(user_b):
+                placed_after = t * 1e-9
+    finally:
+        hub.close()
+    if hub.colocator.reference != user_a or not hub.colocator.placed(user_b):
+        return {"seed": seed, "seconds": seconds, "placed_after_s": None, "pairs": 0, "kept": 0, "rms_m": None,
+                "yaw_error_deg": None, "position_error_m": None}
+    transform, fit = hub.colocator.session_from_local[user_b], hub.colocator.fits[user_b]
     truth = invert_rigid(local_from_world)
-    heads = np.array([to_local(head_from_headset(h)) for h in (frames_a[-1][2], frames_b[-1][2])])
+    heads = np.array([head_from_headset(local_from_world @ h) for h in (frames_a[-1][2], frames_b[-1][2])])
     error = np.linalg.norm(heads @ transform[:3, :3].T + transform[:3, 3] - (heads @ truth[:3, :3].T + truth[:3, 3]),
                            axis=1)
     yaw_error = np.degrees(np.arccos(np.clip((np.trace(transform[:3, :3].T @ truth[:3, :3]) - 1) / 2, -1, 1)))
-    return {**fit, "seed": seed, "seconds": seconds, "yaw_error_deg": round(float(yaw_error), 3),
+    return {"seed": seed, "seconds": seconds, "placed_after_s": round(placed_after, 2), "pairs": fit["pairs"],
+            "kept": fit["kept"], "rms_m": fit["rms_m"], "yaw_error_deg": round(float(yaw_error), 3),
             "position_error_m": round(float(error.max()), 4)}
