@@ -58,11 +58,11 @@ def test_bad_points_are_named():
 
 @pytest.mark.skipif(not ASSETS.is_dir(), reason=f"MakeHuman assets not found at {ASSETS} (shared data absent)")
 def test_two_headsets_find_each_others_space_face_to_face():
-    # 10 s face to face, headset 2 in a space turned 70 degrees and shifted 2.5 m: the heading
-    # within the issue's 1 degree; the position within 6 cm (the issue asks 3 cm; the tracker's
-    # head sits a few cm toward the camera, docs/fusion.md)
+    # 10 s face to face, headset 2 in a space turned 70 degrees and shifted 2.5 m, through the
+    # hub's live co-location: placed after 5 s; the issue's 1 degree and 3 cm (docs/fusion.md)
     from mutualmocap.session.evaluation import evaluate_colocation
 
     result = evaluate_colocation(seed=1, seconds=10.0, frame_rate_hz=15.0, body_assets=ASSETS)
+    assert result["placed_after_s"] is not None and result["placed_after_s"] <= 6.0, result
     assert result["yaw_error_deg"] <= 1.0, result
-    assert result["position_error_m"] <= 0.06, result
+    assert result["position_error_m"] <= 0.03, result

@@ -403,3 +403,37 @@ def test_the_torso_is_put_where_it_is_defined_from_the_neck_and_hips():
     _derive_torso(joints, confidence)
     np.testing.assert_allclose(joints[names.index("torso")], (0.0, 1.2, 2.0))
     assert confidence[names.index("torso")] == 0.5  # none of its own: the weakest of the three
+
+
+def test_the_head_is_pushed_by_how_much_the_person_faces_the_camera():
+    from mutualmocap.tracking.body_tracker import _push_head_by_facing, facing_cosine
+
+    names = list(mm.JOINT_NAMES)
+    joints = np.full((15, 3), np.nan)
+    joints[names.index("head")] = (0.0, -0.3, 2.0)
+    assert facing_cosine(joints) is None  # no shoulders: no facing, no push
+    _push_head_by_facing(joints, 0.03)
+    np.testing.assert_array_equal(joints[names.index("head")], (0.0, -0.3, 2.0))
+    joints[names.index("left_shoulder")] = (0.2, 0.0, 2.0)   # the left shoulder on the image's right:
+    joints[names.index("right_shoulder")] = (-0.2, 0.0, 2.0)  # facing the camera
+    assert facing_cosine(joints) == pytest.approx(1.0)
+    _push_head_by_facing(joints, 0.03)
+    head = joints[names.index("head")]
+    assert np.linalg.norm(head) == pytest.approx(np.linalg.norm((0.0, -0.3, 2.0)) + 0.03)  # 3 cm beyond
+    np.testing.assert_allclose(np.cross(head, (0.0, -0.3, 2.0)), 0.0, atol=1e-12)       # along its ray
+    joints[[names.index("left_shoulder"), names.index("right_shoulder")]] = joints[
+        [names.index("right_shoulder"), names.index("left_shoulder")]]
+    assert facing_cosine(joints) == pytest.approx(-1.0)  # the back to the camera
+
+
+def test_the_head_facing_push_is_saved_and_checked(tmp_path):
+    from dataclasses import replace
+
+    from mutualmocap.tracking.model import TrackerModel, shipped_model_path
+
+    model = TrackerModel.load(shipped_model_path())
+    changed = replace(model, head_facing_push_m=0.025)
+    back = TrackerModel.from_bytes(changed.to_bytes())
+    assert back.head_facing_push_m == 0.025
+    with pytest.raises(ValueError, match="head_facing_push_m"):
+        replace(model, head_facing_push_m=0.5)

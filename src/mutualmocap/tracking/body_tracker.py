@@ -76,6 +76,36 @@ _TORSO, _NECK = JOINT_INDEX["torso"], JOINT_INDEX["neck"]
 _HIPS = [JOINT_INDEX["left_hip"], JOINT_INDEX["right_hip"]]
 
 
+_HEAD = JOINT_INDEX["head"]
+_SHOULDERS = [JOINT_INDEX["left_shoulder"], JOINT_INDEX["right_shoulder"]]
+
+
+def facing_cosine(joints: np.ndarray) -> float | None:
+    """How much a person faces the camera, from their shoulders in a level image: the cosine of
+    the angle between their facing and the direction to the camera (1: facing it; -1: the back
+    to it), or None when a shoulder is missing or the two are less than 5 cm apart across."""
+    if not np.isfinite(joints[_SHOULDERS]).all():
+        return None
+    across = joints[_SHOULDERS[0]] - joints[_SHOULDERS[1]]  # right to left shoulder
+    length = float(np.hypot(across[0], across[2]))
+    # facing the camera, the left shoulder is on the image's right (+x)
+    return float(across[0] / length) if length >= 0.05 else None
+
+
+def _push_head_by_facing(joints: np.ndarray, push_per_facing_m: float) -> None:
+    """The head's mode lies on the face when the person faces the camera and on the back of the
+    head when they turn away, and the centre of the head is at a different depth behind each:
+    one learned push-back cannot fit both (on held-out images the head sat 3 cm toward the camera
+    facing it and 2.5 cm beyond it from behind). So the head goes a further
+    ``push_per_facing_m`` × :func:`facing_cosine` along its ray, learned at training time
+    (``training.learn_head_facing``). In place; nothing without both shoulders."""
+    cosine = facing_cosine(joints)
+    if cosine is None or push_per_facing_m == 0.0 or not np.isfinite(joints[_HEAD]).all():
+        return
+    ray = joints[_HEAD] / np.linalg.norm(joints[_HEAD])
+    joints[_HEAD] += push_per_facing_m * cosine * ray
+
+
 def _derive_torso(joints: np.ndarray, confidence: np.ndarray) -> None:
     """The torso joint is defined as halfway between the neck and the middle of the hips
     (mutualmocap.skeleton), and that is where it is put when the neck and both hips were found:
@@ -199,6 +229,7 @@ class BodyTracker(Tracker):
             joints = joints.astype(np.float64)
             joints[:, 1] += self._vertical_offset  # NaN (no vote) stays NaN
             confidence = confidence.astype(np.float64)
+            _push_head_by_facing(joints, self.model.head_facing_push_m)
             _derive_torso(joints, confidence)
             found.append((s, joints, confidence))
         return labels, found

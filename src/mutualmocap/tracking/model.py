@@ -51,6 +51,9 @@ class TrackerModel:
     training: dict = field(default_factory=dict)
     # per joint, metres added to the joint's y (down, in a level image) after the push-back
     vertical_offset_m: list[float] = field(default_factory=lambda: [0.0] * len(JOINTS))
+    # metres the head is pushed further along its ray per unit of the person's facing (cosine of
+    # the angle from the camera, from the shoulders: 1 facing it, -1 the back to it)
+    head_facing_push_m: float = 0.0
 
     def __post_init__(self) -> None:
         if len(self.push_back_m) != len(JOINTS):
@@ -68,6 +71,9 @@ class TrackerModel:
                 isinstance(v, float) and 0.005 <= v <= 1.0 for v in self.bandwidth_m):
             raise ValueError(f"bandwidth_m: expected {len(JOINTS)} kernel widths in [0.005, 1] m, got "
                              f"{self.bandwidth_m}")
+        if not (isinstance(self.head_facing_push_m, float) and math.isfinite(self.head_facing_push_m)
+                and abs(self.head_facing_push_m) <= 0.2):
+            raise ValueError(f"head_facing_push_m: expected a finite distance within 0.2 m, got {self.head_facing_push_m!r}")
         unknown = set(self.proposal) - set(DEFAULT_PROPOSAL)
         if unknown:
             raise ValueError(f"proposal: unknown parameters {sorted(unknown)}")
@@ -78,6 +84,7 @@ class TrackerModel:
     def to_bytes(self) -> bytes:
         meta = json.dumps({"parts": list(PARTS), "joints": list(JOINTS), "push_back_m": list(self.push_back_m),
                            "bandwidth_m": list(self.bandwidth_m), "vertical_offset_m": list(self.vertical_offset_m),
+                           "head_facing_push_m": self.head_facing_push_m,
                            "proposal": self.proposal, "training": self.training}, sort_keys=True).encode()
         return MAGIC + struct.pack("<I", len(meta)) + meta + self.forest.serialize()
 
@@ -106,7 +113,8 @@ class TrackerModel:
             proposal.update(meta.get("proposal", {}))
             return cls(forest, [float(v) for v in meta["push_back_m"]], [float(v) for v in meta["bandwidth_m"]],
                        proposal, dict(meta.get("training", {})),
-                       [float(v) for v in meta.get("vertical_offset_m", [0.0] * len(JOINTS))])
+                       [float(v) for v in meta.get("vertical_offset_m", [0.0] * len(JOINTS))],
+                       float(meta.get("head_facing_push_m", 0.0)))
         except (KeyError, TypeError, ValueError) as error:
             raise ValueError(f"{source}: damaged tracker model metadata ({error})") from None
 

@@ -29,8 +29,8 @@ from ..skeleton import JOINTS
 from .labelled_images import CameraRange, LabelledImage, PoseSource, load_clips, render_labelled_images
 from .model import DEFAULT_PROPOSAL, TrackerModel
 
-__all__ = ["TEST_CLIPS", "BANDWIDTHS_M", "ForestSettings", "learn_proposal", "learn_proposal_for", "make_bodies",
-           "held_out_images", "train_model"]
+__all__ = ["TEST_CLIPS", "BANDWIDTHS_M", "ForestSettings", "learn_head_facing", "learn_proposal", "learn_proposal_for",
+           "make_bodies", "held_out_images", "train_model"]
 
 # CMU clips never used in training: the tracker's accuracy is measured on them.
 TEST_CLIPS = ("16_27", "143_05", "131_03")
@@ -129,10 +129,45 @@ def learn_proposal(forest, images: Sequence[LabelledImage], intrinsics, proposal
     return bandwidth, push_back, vertical
 
 
+def learn_head_facing(model: TrackerModel, images: Sequence[LabelledImage], intrinsics) -> float:
+    """The head's push along its ray per unit of facing (``TrackerModel.head_facing_push_m``):
+    on validation images, with the model's proposals (its own head facing push left out), the
+    slope of the head's remaining depth error along its ray against the person's facing cosine
+    from the proposed shoulders (least squares), over heads whose proposal is within 0.3 m of
+    the truth. Metres, within ±0.1."""
+    from dataclasses import replace
+
+    from .body_tracker import BodyTracker, facing_cosine
+
+    tracker = BodyTracker(replace(model, head_facing_push_m=0.0), smoothing=False)
+    head = JOINTS.index("head")
+    cosines, errors = [], []
+    for image in images:
+        _, found = tracker.propose(image.depth_m, intrinsics)
+        if len(found) != 1 or not image.visible[head]:
+            continue
+        _, joints, _ = found[0]
+        cosine = facing_cosine(joints)
+        if cosine is None or not np.isfinite(joints[head]).all():
+            continue
+        miss = image.joints[head] - joints[head]
+        if np.linalg.norm(miss) > 0.3:
+            continue
+        cosines.append(cosine)
+        errors.append(float(miss @ joints[head]) / float(np.linalg.norm(joints[head])))  # > 0: the truth is beyond
+    if len(cosines) < 20:
+        return 0.0
+    c, e = np.array(cosines), np.array(errors)
+    spread = float(np.sum((c - c.mean()) ** 2))
+    slope = float(np.sum((c - c.mean()) * (e - e.mean())) / spread) if spread > 0 else 0.0
+    return round(float(np.clip(slope, -0.1, 0.1)), 4)
+
+
 def learn_proposal_for(forest, *, mocap_dirs: Sequence[Path], body_assets: Path | None, seed: int,
                        cameras: CameraRange = CameraRange(), sensor: str = "xtion-pro-live",
-                       validation_images: int = 300, progress=None) -> tuple[list[float], list[float], list[float]]:
-    """:func:`learn_proposal` on the validation images that :func:`train_model` renders for
+                       validation_images: int = 300, progress=None) -> TrackerModel:
+    """The model of ``forest`` with its joint proposals learned (:func:`learn_proposal`, then
+    :func:`learn_head_facing`) on the validation images that :func:`train_model` renders for
     ``seed`` (the same clips and bodies, another image seed)."""
     from ..camera import sensor_profile
 
@@ -141,7 +176,11 @@ def learn_proposal_for(forest, *, mocap_dirs: Sequence[Path], body_assets: Path 
     bodies = make_bodies(body_assets, seed)
     validation = render_labelled_images(validation_images, seed=seed + 1_000_003, poses=poses, bodies=bodies,
                                         sensor=sensor, cameras=cameras, progress=progress)
-    return learn_proposal(forest, validation, sensor_profile(sensor).intrinsics, dict(DEFAULT_PROPOSAL))
+    K = sensor_profile(sensor).intrinsics
+    bandwidth, push_back, vertical = learn_proposal(forest, validation, K, dict(DEFAULT_PROPOSAL))
+    model = TrackerModel(forest, push_back, bandwidth, dict(DEFAULT_PROPOSAL), {}, vertical)
+    model.head_facing_push_m = learn_head_facing(model, validation, K)
+    return model
 
 
 def train_model(*, mocap_dirs: Sequence[Path], body_assets: Path | None, images: int, seed: int,
@@ -185,12 +224,13 @@ def train_model(*, mocap_dirs: Sequence[Path], body_assets: Path | None, images:
         with atomic_file(checkpoint) as f:
             f.write(forest.serialize())
         log(f"forest saved to {checkpoint}")
-    bandwidth, push_back, vertical = learn_proposal_for(
+    model = learn_proposal_for(
         forest, mocap_dirs=mocap_dirs, body_assets=body_assets, seed=seed, cameras=cameras, sensor=sensor,
         validation_images=validation_images, progress=bar("learning the joint proposals", validation_images))
-    log("bandwidth per joint (m): " + ", ".join(f"{j} {b}" for j, b in zip(JOINTS, bandwidth)))
-    log("push-back per joint (m): " + ", ".join(f"{j} {p}" for j, p in zip(JOINTS, push_back)))
-    log("vertical offset per joint (m): " + ", ".join(f"{j} {v}" for j, v in zip(JOINTS, vertical)))
+    log("bandwidth per joint (m): " + ", ".join(f"{j} {b}" for j, b in zip(JOINTS, model.bandwidth_m)))
+    log("push-back per joint (m): " + ", ".join(f"{j} {p}" for j, p in zip(JOINTS, model.push_back_m)))
+    log("vertical offset per joint (m): " + ", ".join(f"{j} {v}" for j, v in zip(JOINTS, model.vertical_offset_m)))
+    log(f"head push per unit of facing (m): {model.head_facing_push_m}")
     training = {
         "images": images, "validation_images": validation_images, "seed": seed, "sensor": sensor,
         "threads": threads, "forest": asdict(settings), "cameras": asdict(cameras),
@@ -199,7 +239,8 @@ def train_model(*, mocap_dirs: Sequence[Path], body_assets: Path | None, images:
         "body_assets": Path(body_assets).name if body_assets is not None else None,
         "bodies": len(bodies), "seconds": round(time.perf_counter() - start, 1),
     }
-    return TrackerModel(forest, push_back, bandwidth, dict(DEFAULT_PROPOSAL), training, vertical)
+    model.training = training
+    return model
 
 
 def held_out_images(count: int, *, mocap_dirs: Sequence[Path], body_assets: Path | None, seed: int = 7,
