@@ -6,7 +6,7 @@
   is read, never in real time, so no frame is dropped.
 - ``realsense`` or ``realsense:SERIAL``: a live camera (the only one, or the one with that
   serial number), depth at 640×480 and 30 frames/s, and its IMU where it has one (D435i,
-  D455...). Live frames are dropped, never queued, when the node falls behind (newest wins).
+  D455...). When the node falls behind a live camera, the oldest frames are dropped (newest wins).
 
 The depth comes in the camera's depth units (read from each frame); intrinsics from the depth
 stream's profile. IMU samples (accelerometer and gyroscope, each with its own timestamps) are
@@ -119,15 +119,21 @@ class RealSenseSource(Source):
 
     def frames(self) -> Iterator[SourceFrame]:
         rs = self._rs
-        # one queue for every stream; live, it holds little, so a slow node loses old frames
+        # one queue for every stream; live, it holds 8, so a node that falls behind loses the
+        # oldest frames, not latency (a recording's is unbounded: nothing is lost)
         frames: queue.Queue = queue.Queue(maxsize=8 if self.live else 0)
 
         def take(frame) -> None:
-            try:
-                frame.keep()
-                frames.put_nowait(frame)
-            except queue.Full:
-                pass
+            frame.keep()
+            while True:
+                try:
+                    frames.put_nowait(frame)
+                    return
+                except queue.Full:  # live and behind: the oldest frame goes, the newest stays
+                    try:
+                        frames.get_nowait()
+                    except queue.Empty:
+                        pass
 
         sensors = [(self._depth_sensor, [self._depth_profile])]
         if self._motion is not None:
