@@ -165,7 +165,6 @@ def _parser() -> argparse.ArgumentParser:
         "found. With the headset held level, these are the mount's pitch_down_deg and roll_deg (docs/mounting.md).")
     floor.add_argument("--source", required=True, help="a recording, TUM folder, bag or RealSense source (as `run`)")
     floor.add_argument("--frames", type=int, default=100, help="at most this many frames (default: %(default)s)")
-    floor.add_argument("--up", default="auto", help=argparse.SUPPRESS)
     floor.set_defaults(run=_floor)
 
     export = commands.add_parser(
@@ -804,7 +803,7 @@ def _node(args) -> int:
     metadata = getattr(source.source, "metadata", {})
     view = None
     if args.rrd is not None or args.spawn_viewer:
-        from .session.view import RerunView
+        from .session.view import RerunView, log_node_frame
 
         view = RerunView(save=args.rrd, spawn=args.spawn_viewer, application_id=f"mutualmocap node {source.node_id}")
     # a worn camera: a synthetic recording's wearer (its headset's mount is the synthetic one), or --mount
@@ -844,7 +843,7 @@ def _node(args) -> int:
                 client.send_skeletons(result.people, now)
                 sent += len(result.people)
                 if view is not None:
-                    _log_node_view(view, source.node_id, K, frame, depth, result)
+                    log_node_frame(view, source.node_id, K, frame.timestamp_ns, frame.world_from_camera, depth, result)
                 client.poll(0)
                 frames += 1
         client.poll(300)
@@ -867,18 +866,6 @@ def _node(args) -> int:
           + "; last state: " + ("none received" if state is None else
                                 f"{len(state.people)} people ({', '.join(p.user or 'no headset' for p in state.people)})"))
     return 0
-
-
-def _log_node_view(view, node_id: str, K, frame, depth, result) -> None:
-    """One frame of a node in rerun: the camera with its raw depth, the Base with the corrected
-    depth, the people tracked there (labelled by track)."""
-    from .session.view import NodeTrack
-
-    view.set_time(frame.timestamp_ns)
-    view.camera(node_id, "camera", K, frame.world_from_camera, depth)
-    view.camera(node_id, "base", K, result.world_from_base, result.depth_m)
-    view.people([NodeTrack(p.track_id, f"{node_id} track {p.track_id}", p.joints_in_world, p.supported)
-                 for p in result.people])
 
 
 def _train(args) -> int:

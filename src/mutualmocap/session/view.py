@@ -27,7 +27,8 @@ import numpy as np
 from ..camera import Intrinsics
 from ..skeleton import BONES, JOINT_INDEX
 
-__all__ = ["RerunView", "NodeTrack", "person_colour", "view_session", "view_recording", "view_hub"]
+__all__ = ["RerunView", "NodeTrack", "log_message", "log_node_frame", "person_colour", "view_session", "view_recording",
+           "view_hub"]
 
 _BONE_PAIRS = np.array([(JOINT_INDEX[a], JOINT_INDEX[b]) for a, b in BONES])
 _UNSEEN = (150, 150, 150)
@@ -143,29 +144,48 @@ class RerunView:
             self._partial = None
 
 
+def log_message(view: RerunView, data: bytes, counts: dict) -> None:
+    """One session message to ``view``: a state's people, or a headset's pose; the rest is
+    skipped. ``counts`` gains states, poses or malformed."""
+    from .protocol import HeadsetPose, ProtocolError, SessionState, decode
+
+    try:
+        message = decode(data)
+    except ProtocolError:
+        counts["malformed"] = counts.get("malformed", 0) + 1
+        return
+    if isinstance(message, SessionState):
+        view.set_time(message.state_t_ns)
+        view.people(message.people)
+        counts["states"] = counts.get("states", 0) + 1
+    elif isinstance(message, HeadsetPose):
+        view.set_time(message.pose_t_ns)
+        view.headset(message.node, message.world_from_hmd)
+        counts["poses"] = counts.get("poses", 0) + 1
+
+
 def view_session(path, view: RerunView) -> dict:
     """Logs a session file (``mutualmocap hub --record``) to ``view``: the hub's states (the
     people) and the headsets' poses, at their recorded times. Returns counts by kind; a
     malformed message is counted and skipped."""
-    from .protocol import HeadsetPose, ProtocolError, SessionState, decode
     from .recorder import read_session
 
     counts = {"states": 0, "poses": 0, "malformed": 0}
-    for t_ns, _, data in read_session(path):
-        try:
-            message = decode(data)
-        except ProtocolError:
-            counts["malformed"] += 1
-            continue
-        if isinstance(message, SessionState):
-            view.set_time(message.state_t_ns)
-            view.people(message.people)
-            counts["states"] += 1
-        elif isinstance(message, HeadsetPose):
-            view.set_time(message.pose_t_ns)
-            view.headset(message.node, message.world_from_hmd)
-            counts["poses"] += 1
+    for _, _, data in read_session(path):
+        log_message(view, data, counts)
     return counts
+
+
+def log_node_frame(view: RerunView, node_id: str, intrinsics: Intrinsics, timestamp_ns: int, world_from_camera,
+                   depth_m, result) -> None:
+    """One frame of a node: the camera with its raw depth, the Base with the corrected depth
+    (a ``NodeFrame``'s), and the people tracked there, labelled by track."""
+    view.set_time(timestamp_ns)
+    view.camera(node_id, "camera", intrinsics, world_from_camera, depth_m)
+    if result.depth_m is not depth_m:  # naive tracks the raw frame: there is no Base image
+        view.camera(node_id, "base", intrinsics, result.world_from_base, result.depth_m)
+    view.people([NodeTrack(p.track_id, f"{node_id} track {p.track_id}", p.joints_in_world, p.supported)
+                 for p in result.people])
 
 
 def view_recording(path, view: RerunView, condition: str = "transform+fill", progress=None) -> dict:
@@ -180,13 +200,8 @@ def view_recording(path, view: RerunView, condition: str = "transform+fill", pro
     K = recording.intrinsics
     counts = {"frames": 0, "people_tracked": 0}
     for frame in recording.frames():
-        view.set_time(frame.timestamp_ns)
         result = node.process(frame.depth_m, frame.world_from_camera, frame.timestamp_ns)
-        view.camera(recording.node_id, "camera", K, frame.world_from_camera, frame.depth_m)
-        if condition != "naive":
-            view.camera(recording.node_id, "base", K, result.world_from_base, result.depth_m)
-        view.people([NodeTrack(p.track_id, f"{recording.node_id} track {p.track_id}", p.joints_in_world, p.supported)
-                     for p in result.people])
+        log_node_frame(view, recording.node_id, K, frame.timestamp_ns, frame.world_from_camera, frame.depth_m, result)
         view.truth(frame.joints_in_world)
         counts["frames"] += 1
         counts["people_tracked"] += len(result.people)
@@ -202,8 +217,6 @@ def view_hub(endpoint: str, view: RerunView, seconds: float | None = None, keys=
 
     import zmq
 
-    from .protocol import ProtocolError, SessionState, decode
-
     context = zmq.Context.instance()
     sub = context.socket(zmq.SUB)
     sub.setsockopt(zmq.SUBSCRIBE, b"")
@@ -218,17 +231,8 @@ def view_hub(endpoint: str, view: RerunView, seconds: float | None = None, keys=
     end = None if seconds is None else time.monotonic() + seconds
     try:
         while end is None or time.monotonic() < end:
-            if not sub.poll(100):
-                continue
-            try:
-                message = decode(sub.recv())
-            except ProtocolError:
-                counts["malformed"] += 1
-                continue
-            if isinstance(message, SessionState):
-                view.set_time(message.state_t_ns)
-                view.people(message.people)
-                counts["states"] += 1
+            if sub.poll(100):
+                log_message(view, sub.recv(), counts)
     except KeyboardInterrupt:
         pass
     finally:
