@@ -437,3 +437,29 @@ def test_the_head_facing_push_is_saved_and_checked(tmp_path):
     assert back.head_facing_push_m == 0.025
     with pytest.raises(ValueError, match="head_facing_push_m"):
         replace(model, head_facing_push_m=0.5)
+
+
+def test_a_limb_joint_with_an_implausible_bone_loses_confidence_not_its_place():
+    from mutualmocap.skeleton import BONES
+    from mutualmocap.tracking.body_tracker import _weigh_by_bone_lengths
+
+    names = list(mm.JOINT_NAMES)
+    joints = np.full((15, 3), np.nan)
+    joints[names.index("neck")] = (0.0, 1.5, 2.0)
+    joints[names.index("left_hip")] = (0.1, 1.0, 2.0)
+    joints[names.index("right_hip")] = (-0.1, 1.0, 2.0)  # the trunk: 0.5 m
+    joints[names.index("left_shoulder")] = (0.2, 1.45, 2.0)
+    joints[names.index("left_elbow")] = (0.2, 1.2, 2.0)   # 0.25 m: half the trunk
+    joints[names.index("right_shoulder")] = (-0.2, 1.45, 2.0)
+    joints[names.index("right_elbow")] = (-0.2, 0.65, 2.0)  # 0.8 m: far too long
+    ratios = [0.5 if (a, b) in (("left_shoulder", "left_elbow"), ("right_shoulder", "right_elbow")) else 0.3
+              for a, b in BONES]
+    confidence = np.ones(15)
+    before = joints.copy()
+    _weigh_by_bone_lengths(joints, confidence, [float(r) for r in ratios])
+    np.testing.assert_array_equal(joints, before)  # positions never move
+    assert confidence[names.index("left_elbow")] == pytest.approx(1.0)
+    assert confidence[names.index("right_elbow")] < 0.05
+    unweighed = np.ones(15)
+    _weigh_by_bone_lengths(joints, unweighed, [])  # a model without learned ratios
+    assert (unweighed == 1.0).all()

@@ -25,7 +25,7 @@ import numpy as np
 from .. import _core
 from ..camera import Intrinsics
 from ..parts import PART_INDEX, PARTS
-from ..skeleton import JOINT_INDEX, JOINTS
+from ..skeleton import BONES, JOINT_INDEX, JOINTS
 from .model import TrackerModel, shipped_model_path
 from .one_euro import OneEuroFilter
 from .segmentation import PersonSegment, PersonSegmenter, check_depth_image
@@ -106,6 +106,39 @@ def _push_head_by_facing(joints: np.ndarray, push_per_facing_m: float) -> None:
     joints[_HEAD] += push_per_facing_m * cosine * ray
 
 
+#: How far a bone's length may stray from its typical ratio to the trunk, as a share of it,
+#: before its far joint's confidence falls by 1/e (docs/body-tracker.md).
+BONE_RATIO_WIDTH = 0.8
+_LIMB_BONES = np.array([k for k, (a, b) in enumerate(BONES) if b not in ("head", "neck", "torso")])
+
+
+def trunk_length(joints: np.ndarray) -> float | None:
+    """The neck to the middle of the hips, metres (None when one of them is missing)."""
+    parts = [_NECK] + _HIPS
+    if not np.isfinite(joints[parts]).all():
+        return None
+    return float(np.linalg.norm(joints[_NECK] - joints[_HIPS].mean(axis=0)))
+
+
+def _weigh_by_bone_lengths(joints: np.ndarray, confidence: np.ndarray, bone_ratios) -> None:
+    """A limb joint whose bone to its parent is far longer or shorter than that bone's typical
+    share of the trunk (learned at training time, ``training.learn_bone_ratios``) is likely the
+    wrong part's mode: its confidence is multiplied by exp(-((ratio - typical) / (width ×
+    typical))²). Only the ranking changes (average precision), never a position. In place;
+    nothing without a trunk or without learned ratios."""
+    if not len(bone_ratios):
+        return
+    trunk = trunk_length(joints)
+    if trunk is None or trunk < 0.1:
+        return
+    bones = _BONE_INDEX[_LIMB_BONES]
+    typical = np.asarray(bone_ratios, np.float64)[_LIMB_BONES]  # an array already, from BodyTracker
+    with np.errstate(invalid="ignore"):  # a missing joint's NaN gives NaN: no factor
+        ratio = np.linalg.norm(joints[bones[:, 1]] - joints[bones[:, 0]], axis=1) / trunk
+        factor = np.exp(-((ratio - typical) / (BONE_RATIO_WIDTH * typical)) ** 2)
+    confidence[bones[:, 1]] *= np.where(np.isfinite(factor), factor, 1.0)
+
+
 def _derive_torso(joints: np.ndarray, confidence: np.ndarray) -> None:
     """The torso joint is defined as halfway between the neck and the middle of the hips
     (mutualmocap.skeleton), and that is where it is put when the neck and both hips were found:
@@ -180,6 +213,7 @@ class BodyTracker(Tracker):
             model = TrackerModel.load(model)
         self.model = model
         self._vertical_offset = np.asarray(model.vertical_offset_m, np.float64)
+        self._bone_ratios = np.asarray(model.bone_ratios, np.float64)
         self.smoothing = bool(smoothing)
         self.min_cutoff_hz, self.beta = min_cutoff_hz, beta
         OneEuroFilter(min_cutoff_hz, beta)  # checks the parameters now
@@ -231,6 +265,7 @@ class BodyTracker(Tracker):
             confidence = confidence.astype(np.float64)
             _push_head_by_facing(joints, self.model.head_facing_push_m)
             _derive_torso(joints, confidence)
+            _weigh_by_bone_lengths(joints, confidence, self._bone_ratios)
             found.append((s, joints, confidence))
         return labels, found
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from .. import _core
 from ..parts import PARTS
-from ..skeleton import JOINTS
+from ..skeleton import BONES, JOINTS
 
 __all__ = ["TrackerModel", "MAGIC", "DEFAULT_BANDWIDTH_M", "DEFAULT_PROPOSAL", "shipped_model_path"]
 
@@ -54,6 +54,9 @@ class TrackerModel:
     # metres the head is pushed further along its ray per unit of the person's facing (cosine of
     # the angle from the camera, from the shoulders: 1 facing it, -1 the back to it)
     head_facing_push_m: float = 0.0
+    # per bone (skeleton.BONES order), its typical length over the trunk's (neck to the middle of
+    # the hips); empty: no bone-length confidence (a model from before it existed)
+    bone_ratios: list[float] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if len(self.push_back_m) != len(JOINTS):
@@ -74,6 +77,9 @@ class TrackerModel:
         if not (isinstance(self.head_facing_push_m, float) and math.isfinite(self.head_facing_push_m)
                 and abs(self.head_facing_push_m) <= 0.2):
             raise ValueError(f"head_facing_push_m: expected a finite distance within 0.2 m, got {self.head_facing_push_m!r}")
+        if self.bone_ratios and (len(self.bone_ratios) != len(BONES) or not all(
+                isinstance(v, float) and 0.02 <= v <= 3.0 for v in self.bone_ratios)):
+            raise ValueError(f"bone_ratios: expected {len(BONES)} ratios in [0.02, 3], got {self.bone_ratios}")
         unknown = set(self.proposal) - set(DEFAULT_PROPOSAL)
         if unknown:
             raise ValueError(f"proposal: unknown parameters {sorted(unknown)}")
@@ -84,7 +90,7 @@ class TrackerModel:
     def to_bytes(self) -> bytes:
         meta = json.dumps({"parts": list(PARTS), "joints": list(JOINTS), "push_back_m": list(self.push_back_m),
                            "bandwidth_m": list(self.bandwidth_m), "vertical_offset_m": list(self.vertical_offset_m),
-                           "head_facing_push_m": self.head_facing_push_m,
+                           "head_facing_push_m": self.head_facing_push_m, "bone_ratios": list(self.bone_ratios),
                            "proposal": self.proposal, "training": self.training}, sort_keys=True).encode()
         return MAGIC + struct.pack("<I", len(meta)) + meta + self.forest.serialize()
 
@@ -114,7 +120,7 @@ class TrackerModel:
             return cls(forest, [float(v) for v in meta["push_back_m"]], [float(v) for v in meta["bandwidth_m"]],
                        proposal, dict(meta.get("training", {})),
                        [float(v) for v in meta.get("vertical_offset_m", [0.0] * len(JOINTS))],
-                       float(meta.get("head_facing_push_m", 0.0)))
+                       float(meta.get("head_facing_push_m", 0.0)), [float(v) for v in meta.get("bone_ratios", [])])
         except (KeyError, TypeError, ValueError) as error:
             raise ValueError(f"{source}: damaged tracker model metadata ({error})") from None
 

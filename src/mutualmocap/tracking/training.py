@@ -25,12 +25,12 @@ import numpy as np
 
 from .. import _core
 from ..parts import PARTS
-from ..skeleton import JOINTS
+from ..skeleton import BONES, JOINTS
 from .labelled_images import CameraRange, LabelledImage, PoseSource, load_clips, render_labelled_images
 from .model import DEFAULT_PROPOSAL, TrackerModel
 
-__all__ = ["TEST_CLIPS", "BANDWIDTHS_M", "ForestSettings", "learn_head_facing", "learn_proposal", "learn_proposal_for",
-           "make_bodies", "held_out_images", "train_model"]
+__all__ = ["TEST_CLIPS", "BANDWIDTHS_M", "ForestSettings", "learn_bone_ratios", "learn_head_facing", "learn_proposal",
+           "learn_proposal_for", "make_bodies", "held_out_images", "train_model"]
 
 # CMU clips never used in training: the tracker's accuracy is measured on them.
 TEST_CLIPS = ("16_27", "143_05", "131_03")
@@ -163,11 +163,28 @@ def learn_head_facing(model: TrackerModel, images: Sequence[LabelledImage], intr
     return round(float(np.clip(slope, -0.1, 0.1)), 4)
 
 
+def learn_bone_ratios(images: Sequence[LabelledImage]) -> list[float]:
+    """Each bone's typical length over the trunk's (neck to the middle of the hips): the median
+    over the validation images' true skeletons (``TrackerModel.bone_ratios``)."""
+    from .body_tracker import trunk_length
+
+    ratios = []
+    for image in images:
+        trunk = trunk_length(image.joints)
+        if trunk is None or trunk < 0.1:
+            continue
+        ratios.append([np.linalg.norm(image.joints[JOINTS.index(b)] - image.joints[JOINTS.index(a)]) / trunk
+                       for a, b in BONES])
+    if not ratios:
+        return []
+    return [round(float(np.clip(v, 0.02, 3.0)), 4) for v in np.median(np.array(ratios), axis=0)]
+
+
 def learn_proposal_for(forest, *, mocap_dirs: Sequence[Path], body_assets: Path | None, seed: int,
                        cameras: CameraRange = CameraRange(), sensor: str = "xtion-pro-live",
                        validation_images: int = 300, progress=None) -> TrackerModel:
     """The model of ``forest`` with its joint proposals learned (:func:`learn_proposal`, then
-    :func:`learn_head_facing`) on the validation images that :func:`train_model` renders for
+    :func:`learn_head_facing` and :func:`learn_bone_ratios`) on the validation images that :func:`train_model` renders for
     ``seed`` (the same clips and bodies, another image seed)."""
     from ..camera import sensor_profile
 
@@ -180,6 +197,7 @@ def learn_proposal_for(forest, *, mocap_dirs: Sequence[Path], body_assets: Path 
     bandwidth, push_back, vertical = learn_proposal(forest, validation, K, dict(DEFAULT_PROPOSAL))
     model = TrackerModel(forest, push_back, bandwidth, dict(DEFAULT_PROPOSAL), {}, vertical)
     model.head_facing_push_m = learn_head_facing(model, validation, K)
+    model.bone_ratios = learn_bone_ratios(validation)
     return model
 
 
@@ -231,6 +249,7 @@ def train_model(*, mocap_dirs: Sequence[Path], body_assets: Path | None, images:
     log("push-back per joint (m): " + ", ".join(f"{j} {p}" for j, p in zip(JOINTS, model.push_back_m)))
     log("vertical offset per joint (m): " + ", ".join(f"{j} {v}" for j, v in zip(JOINTS, model.vertical_offset_m)))
     log(f"head push per unit of facing (m): {model.head_facing_push_m}")
+    log("bone length over the trunk's: " + ", ".join(f"{a}-{b} {r}" for (a, b), r in zip(BONES, model.bone_ratios)))
     training = {
         "images": images, "validation_images": validation_images, "seed": seed, "sensor": sensor,
         "threads": threads, "forest": asdict(settings), "cameras": asdict(cameras),
