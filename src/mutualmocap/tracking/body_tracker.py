@@ -124,8 +124,9 @@ def _weigh_by_bone_lengths(joints: np.ndarray, confidence: np.ndarray, bone_rati
     """A limb joint whose bone to its parent is far longer or shorter than that bone's typical
     share of the trunk (learned at training time, ``training.learn_bone_ratios``) is likely the
     wrong part's mode: its confidence is multiplied by exp(-((ratio - typical) / (width ×
-    typical))²). Only the ranking changes (average precision), never a position. In place;
-    nothing without a trunk or without learned ratios."""
+    typical))²). The proposal does not move; its rank does (average precision), and in
+    ``track`` a joint pushed under ``min_confidence`` loses its support. In place; nothing
+    without a trunk or without learned ratios."""
     if not len(bone_ratios):
         return
     trunk = trunk_length(joints)
