@@ -77,10 +77,9 @@ def test_eval_paper_survives_joints_behind_the_camera(tmp_path):
 
 
 def test_pixels_match_the_intrinsics_and_mark_points_behind():
-    from mutualmocap.paper_experiment import _pixels
-
+    # the experiment's projection (Eq. 7) is Intrinsics.project_ahead
     points = np.array([[0.3, -0.2, 2.0], [0.0, 0.0, -1.0], [1.0, 1.0, 0.0]])
-    pixels = _pixels(K, points)
+    pixels = K.project_ahead(points)
     assert np.allclose(pixels[0], K.project(points[:1])[0])
     assert np.isnan(pixels[1:]).all()
 

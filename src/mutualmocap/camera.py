@@ -107,6 +107,18 @@ class Intrinsics:
             raise ValueError("points_in_camera: expected z > 0 (in front of the camera) for every point")
         return np.stack([self.fx * p[..., 0] / z + self.cx, self.fy * p[..., 1] / z + self.cy], axis=-1)
 
+    def project_ahead(self, points_in_camera) -> np.ndarray:
+        """(N, 2) pixel coordinates of (N, 3) points; NaN for points not in front of the camera
+        (z <= 1e-6), which :meth:`project` refuses: a tracked or true joint may be behind it."""
+        p = np.asarray(points_in_camera, dtype=np.float64)
+        if p.ndim != 2 or p.shape[1] != 3:
+            raise ValueError(f"points_in_camera: expected shape (N, 3), got {p.shape}")
+        z = p[:, 2]
+        ahead = z > 1e-6
+        safe = np.where(ahead, z, 1.0)
+        uv = np.stack([self.fx * p[:, 0] / safe + self.cx, self.fy * p[:, 1] / safe + self.cy], axis=1)
+        return np.where(ahead[:, None], uv, np.nan)
+
     def unproject_pixel(self, u, v, depth_m) -> np.ndarray:
         """Camera-frame points (..., 3) of pixels (u, v) at depths ``depth_m`` (z, metres)."""
         u, v, d = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in (u, v, depth_m)))

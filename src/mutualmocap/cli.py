@@ -444,13 +444,12 @@ def _open_posed_source(args):
     return PosedSource(source, args.pose, hmd_from_camera=mount), mount
 
 
-def _tracker_view(depth_m, intrinsics):
+def _tracker_factor(intrinsics) -> int:
     """Frames wider than the tracker's 320 pixels by a whole factor are subsampled to it (the
-    forest was trained at 320×240; docs/sources.md)."""
-    from .sources import subsample
-
-    factor = intrinsics.width // 320 if intrinsics.width % 320 == 0 and intrinsics.height % 240 == 0 else 1
-    return subsample(depth_m, intrinsics, max(factor, 1))
+    forest was trained at 320×240; docs/sources.md): that factor, or 1."""
+    if intrinsics.width % 320 == 0 and intrinsics.height % 240 == 0:
+        return max(intrinsics.width // 320, 1)
+    return 1
 
 
 def _run(args) -> int:
@@ -461,12 +460,14 @@ def _run(args) -> int:
     from .io.atomic import atomic_file
     from .node import STAGES, Node
     from .skeleton import JOINTS
+    from .sources import subsample, subsampled_intrinsics
     from .tracking import BodyTracker
 
     if not args.out.parent.is_dir() and str(args.out.parent):
         raise FileNotFoundError(f"--out: the folder {args.out.parent} does not exist")
     source, _ = _open_posed_source(args)
-    _, K = _tracker_view(np.zeros(source.intrinsics.shape, np.float32), source.intrinsics)
+    factor = _tracker_factor(source.intrinsics)
+    K = subsampled_intrinsics(source.intrinsics, factor)
     node = Node(K, condition=args.condition, fill_threshold_m=args.fill_threshold, tracker=BodyTracker(args.model))
     torso = JOINTS.index("torso")
     timings = {stage: [] for stage in STAGES + ("total",)}
@@ -478,7 +479,7 @@ def _run(args) -> int:
                 progress(frame.index + 1, len(source))
                 if frame.world_from_camera is None:
                     continue  # counted in source.stats
-                depth, _ = _tracker_view(frame.depth_m, source.intrinsics)
+                depth, _ = subsample(frame.depth_m, source.intrinsics, factor)
                 result = node.process(depth, frame.world_from_camera, frame.timestamp_ns)
                 for stage, ms in result.timings_ms.items():
                     timings[stage].append(ms)
@@ -789,6 +790,7 @@ def _node(args) -> int:
     from .geometry import invert_rigid
     from .node import Node
     from .session.hub import NodeClient
+    from .sources import subsample, subsampled_intrinsics
     from .synth.headset import camera_mount
 
     host, _, port = args.hub.removeprefix("tcp://").rpartition(":")
@@ -811,7 +813,8 @@ def _node(args) -> int:
     camera_from_hmd = invert_rigid(mount if mount is not None else camera_mount())
     client = NodeClient(source.node_id, inbound, outbound, has_headset=worn,
                         sensor=str(metadata.get("sensor", "")), software=f"mutualmocap {_version()}", keys=args.keys)
-    _, K = _tracker_view(np.zeros(source.intrinsics.shape, np.float32), source.intrinsics)
+    factor = _tracker_factor(source.intrinsics)
+    K = subsampled_intrinsics(source.intrinsics, factor)
     node = Node(K, condition=args.condition)
     progress = _Progress(f"node {source.node_id}")
     frames = sent = 0
@@ -836,7 +839,7 @@ def _node(args) -> int:
                 if now - last_ping > 1_000_000_000:
                     client.ping()
                     last_ping = now
-                depth, _ = _tracker_view(frame.depth_m, source.intrinsics)
+                depth, _ = subsample(frame.depth_m, source.intrinsics, factor)
                 result = node.process(depth, frame.world_from_camera, frame.timestamp_ns)
                 if worn:
                     client.send_pose(frame.world_from_camera @ camera_from_hmd, now)

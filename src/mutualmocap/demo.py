@@ -220,13 +220,10 @@ def _score_session(session: dict, state, frame, frames: dict, wearer_of: dict) -
 def _pixels(K, points_in_camera: np.ndarray) -> np.ndarray:
     """(N, 2) pixels of camera points; NaN where a point is not in front of the camera or off
     the image."""
-    z = points_in_camera[:, 2]
-    ahead = z > 1e-6
-    safe = np.where(ahead, z, 1.0)
-    u = K.fx * points_in_camera[:, 0] / safe + K.cx
-    v = K.fy * points_in_camera[:, 1] / safe + K.cy
-    inside = ahead & (u >= 0) & (u < K.width) & (v >= 0) & (v < K.height)
-    return np.where(inside[:, None], np.stack([u, v], axis=1), np.nan)
+    uv = K.project_ahead(points_in_camera)
+    with np.errstate(invalid="ignore"):  # NaN compares False: off the image too
+        inside = (uv[:, 0] >= 0) & (uv[:, 0] < K.width) & (uv[:, 1] >= 0) & (uv[:, 1] < K.height)
+    return np.where(inside[:, None], uv, np.nan)
 
 
 def _summary(scenario, scores: dict, session: dict, threshold_px: float, frames: int, hub) -> dict:
@@ -289,6 +286,7 @@ def _figures(out: Path, examples: dict, summary: dict, session: dict, K) -> list
     import matplotlib.pyplot as plt
 
     from .paper_figures import draw_skeleton
+    from .session.view import person_colour
 
     figures = []
     # 1. each headset's frame: raw depth (naive tracks it) and the level Base image
@@ -353,14 +351,14 @@ def _figures(out: Path, examples: dict, summary: dict, session: dict, K) -> list
     figure, panel = plt.subplots(figsize=(5.0, 5.0))
     for person, heads in sorted(session["heads"].items()):
         track = np.array(heads)
-        colour = "#%02x%02x%02x" % _person_colour(person)
+        colour = "#%02x%02x%02x" % person_colour(person)
         panel.plot(track[:, 0], track[:, 1], color=colour, label=f"person {person}: fused head")
         if person in session["true_heads"]:
             true = np.array(session["true_heads"][person])
             panel.plot(true[:, 0], true[:, 1], color=colour, linestyle=":", label=f"person {person}: true head")
     last = session["states"][-1][1]
     for person, (user, joints) in sorted(last.items()):
-        colour = "#%02x%02x%02x" % _person_colour(person)
+        colour = "#%02x%02x%02x" % person_colour(person)
         panel.scatter(joints[:, 0], joints[:, 2], s=8, color=colour)
     panel.add_patch(matplotlib.patches.Rectangle((-0.4, -0.35), 0.8, 0.7, color="#b08850", alpha=0.4, label="table"))
     panel.set_aspect("equal")
@@ -373,12 +371,6 @@ def _figures(out: Path, examples: dict, summary: dict, session: dict, K) -> list
                     "The hub's view: each person's fused head over the session (solid) against the truth (dotted), and "
                     "everyone's joints at the end, from above."))
     return figures
-
-
-def _person_colour(person: int) -> tuple[int, int, int]:
-    from .session.view import person_colour
-
-    return person_colour(person)
 
 
 def _save(figure, path: Path) -> Path:

@@ -269,7 +269,7 @@ def _track(frames: list[_Frame], K, trackers: dict, timings: dict | None, shown,
         truth = frame.subject_joints[index]
         camera_from_world = invert_rigid(frame.world_from_camera_true)
         true_in_camera = transform_points(camera_from_world, truth)
-        true_px = _pixels(K, true_in_camera)
+        true_px = K.project_ahead(true_in_camera)
         # only joints the camera sees count (the paper's markers were in view): in the image,
         # and not hidden by the table or someone else (the subject's own body may cover them)
         in_view = ((true_in_camera[:, 2] > 0) & (true_px[:, 0] >= 0) & (true_px[:, 0] < K.width)
@@ -304,7 +304,7 @@ def _track(frames: list[_Frame], K, trackers: dict, timings: dict | None, shown,
                 confidence.append(np.zeros(len(index)))
                 continue
             tracked = person.joints_in_world[index]
-            tracked_px = _pixels(K, transform_points(camera_from_world, tracked))
+            tracked_px = K.project_ahead(transform_points(camera_from_world, tracked))
             error_px = np.linalg.norm(tracked_px - true_px, axis=1)
             error_px[~np.isfinite(error_px)] = np.inf  # tracked behind the camera: a miss
             px.append(error_px + out_of_view)
@@ -429,17 +429,6 @@ def _joint_mean_mm(cell: dict) -> float | None:
 
 def _ratio(a, b):
     return round(a / b, 4) if a is not None and b else None
-
-
-def _pixels(K, points_in_camera: np.ndarray) -> np.ndarray:
-    """Pixel positions (N, 2) of camera-frame points; NaN for points not in front of it (at
-    large rotations joints leave the view, even behind the camera)."""
-    z = points_in_camera[:, 2]
-    ahead = z > 1e-6
-    safe = np.where(ahead, z, 1.0)
-    u = K.fx * points_in_camera[:, 0] / safe + K.cx
-    v = K.fy * points_in_camera[:, 1] / safe + K.cy
-    return np.where(ahead[:, None], np.stack([u, v], axis=1), np.nan)
 
 
 def _finite_mean(values: np.ndarray) -> float | None:

@@ -260,31 +260,37 @@ class Hub:
         skeletons = {node: s for node, s in self.skeletons.items() if t_ns - s.capture_t_ns <= self.fresh_ns}
         headsets = {node: pose for node, (when, pose) in self.headsets.items()
                     if t_ns - when <= 5 * self.fresh_ns and self._has_headset(node)}
+        placed = None  # with co-location: {node: session_from_local}, the others' data left out
         if self.colocator is not None:
-            skeletons, headsets = self._colocate(t_ns, skeletons, headsets)
-        observations = [Observation(node, p.track_id, s.capture_t_ns, joints, p.confidence, p.supported)
-                        for node, s in skeletons.items() for p, joints in zip(s.people, _joints_of(s))]
+            self._colocate(t_ns, skeletons, headsets)
+            placed = self.colocator.session_from_local
+            headsets = {node: placed[node] @ pose for node, pose in headsets.items() if node in placed}
+        observations = []
+        for node, s in skeletons.items():
+            if placed is not None and node not in placed:
+                continue
+            move = None if placed is None else placed[node]
+            for p in s.people:
+                joints = p.joints if move is None else p.joints @ move[:3, :3].T + move[:3, 3]
+                observations.append(Observation(node, p.track_id, s.capture_t_ns, joints, p.confidence, p.supported))
         people = self.fusion.update(t_ns, observations, headsets)
         return SessionState(HUB_ID, self._next_seq(), self._now_ns(), state_t_ns=t_ns,
                             people=tuple(PersonState(p.person, p.user, p.joints, p.confidence, p.seen) for p in people))
 
-    def _colocate(self, t_ns: int, skeletons: dict, headsets: dict) -> tuple[dict, dict]:
-        """Co-location: new observations feed the colocator; what comes from placed nodes is
-        moved into the session's frame, and what comes from the others is left out."""
+    def _colocate(self, t_ns: int, skeletons: dict, headsets: dict) -> None:
+        """Co-location: the skeletons new since the last state, and the headsets in their own
+        spaces, feed the colocator, which may place or refit nodes."""
         new = {node: s for node, s in skeletons.items() if self._colocated_seq.get(node) != s.seq}
-        if new:
-            for node, s in new.items():
-                self._colocated_seq[node] = s.seq
-            heads = {node: head_from_headset(pose) for node, pose in headsets.items()}
-            seen = {node: [p.joints[HEAD] for p in s.people] for node, s in new.items()}
-            for node in self.colocator.observe(t_ns, heads, seen):
-                fit = self.colocator.fits[node]
-                log.info("hub: %s placed in the session from %d of %d pairs (rms %.1f cm)", node, fit["kept"],
-                         fit["pairs"], fit["rms_m"] * 100)
-        placed = self.colocator.session_from_local
-        moved_headsets = {node: placed[node] @ pose for node, pose in headsets.items() if node in placed}
-        moved = {node: _Moved(s, placed[node]) for node, s in skeletons.items() if node in placed}
-        return moved, moved_headsets
+        if not new:
+            return
+        for node, s in new.items():
+            self._colocated_seq[node] = s.seq
+        heads = {node: head_from_headset(pose) for node, pose in headsets.items()}
+        seen = {node: [p.joints[HEAD] for p in s.people] for node, s in new.items()}
+        for node in self.colocator.observe(t_ns, heads, seen):
+            fit = self.colocator.fits[node]
+            log.info("hub: %s placed in the session from %d of %d pairs (rms %.1f cm)", node, fit["kept"],
+                     fit["pairs"], fit["rms_m"] * 100)
 
     def lateness_ms(self, percentile: float) -> float | None:
         """A percentile of how late states went out after their ticks, ms (None before any)."""
@@ -315,23 +321,6 @@ class Hub:
         self.refused[kind] += 1
         if self.refused[kind] == 1:
             log.warning("hub: refused a message (%s): %s; further ones are counted, not logged", kind, detail)
-
-
-def _joints_of(skeletons) -> list[np.ndarray]:
-    """The joints of every person of a Skeletons message, in the session's frame."""
-    if isinstance(skeletons, _Moved):
-        R, t = skeletons.session_from_local[:3, :3], skeletons.session_from_local[:3, 3]
-        return [p.joints @ R.T + t for p in skeletons.people]
-    return [p.joints for p in skeletons.people]
-
-
-class _Moved:
-    """A Skeletons message from a node placed by co-location: its joints are moved by
-    ``session_from_local`` when read (:func:`_joints_of`)."""
-
-    def __init__(self, skeletons, session_from_local: np.ndarray):
-        self.capture_t_ns, self.people, self.seq = skeletons.capture_t_ns, skeletons.people, skeletons.seq
-        self.session_from_local = session_from_local
 
 
 class NodeMessages:

@@ -1,6 +1,6 @@
 """Sources of depth frames and their poses (issue 7; docs/sources.md)."""
 
-from .base import ImuSample, Source, SourceError, SourceFrame, subsample
+from .base import ImuSample, Source, SourceError, SourceFrame, subsample, subsampled_intrinsics
 from .floor import Floor, find_floor, world_from_camera_on_floor
 from .imu import OrientationFilter
 from .mount import load_mount, mount_from_angles
@@ -12,4 +12,5 @@ from .tum import TumSource, write_tum
 
 __all__ = ["Floor", "ImuSample", "OrientationFilter", "POSE_SOURCES", "PosedSource", "RecordingSource",
            "SOURCE_SYNTAX", "Source", "SourceError", "SourceFrame", "Trajectory", "TumSource", "find_floor",
-           "load_mount", "mount_from_angles", "open_source", "subsample", "world_from_camera_on_floor", "write_tum"]
+           "load_mount", "mount_from_angles", "open_source", "subsample", "subsampled_intrinsics",
+           "world_from_camera_on_floor", "write_tum"]

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..camera import Intrinsics
 
-__all__ = ["Source", "SourceFrame", "ImuSample", "SourceError", "subsample"]
+__all__ = ["Source", "SourceFrame", "ImuSample", "SourceError", "subsample", "subsampled_intrinsics"]
 
 
 class SourceError(ValueError):
@@ -81,8 +81,15 @@ def subsample(depth_m: np.ndarray, intrinsics: Intrinsics, factor: int) -> tuple
     pixel mixes a person with the wall behind them."""
     if factor == 1:
         return depth_m, intrinsics
+    K = subsampled_intrinsics(intrinsics, factor)
+    return np.ascontiguousarray(depth_m[:K.height * factor:factor, :K.width * factor:factor]), K
+
+
+def subsampled_intrinsics(intrinsics: Intrinsics, factor: int) -> Intrinsics:
+    """The intrinsics of :func:`subsample`'s image."""
     K = intrinsics
-    height, width = K.height // factor, K.width // factor
-    depth = np.ascontiguousarray(depth_m[:height * factor:factor, :width * factor:factor])
+    if factor == 1:
+        return K
     # pixel i of the new image is pixel factor * i of the old: centres map without a half-pixel shift
-    return depth, Intrinsics(K.fx / factor, K.fy / factor, K.cx / factor, K.cy / factor, width, height)
+    return Intrinsics(K.fx / factor, K.fy / factor, K.cx / factor, K.cy / factor, K.width // factor,
+                      K.height // factor)

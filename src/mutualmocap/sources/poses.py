@@ -20,7 +20,7 @@ from typing import Iterator
 import numpy as np
 
 from ..geometry import rigid
-from .base import Source, SourceError, SourceFrame
+from .base import ImuSample, Source, SourceError, SourceFrame
 
 __all__ = ["PosedSource", "POSE_SOURCES"]
 
@@ -81,8 +81,8 @@ class PosedSource(Source):
                     if last_imu_ns is not None and sample.t_ns <= last_imu_ns:
                         continue  # a repeated or late sample: the filter integrates forward only
                     last_imu_ns = sample.t_ns
-                    rotation = imu.update(type(sample)(sample.t_ns, self.camera_from_imu @ sample.gyro_rad_s,
-                                                       self.camera_from_imu @ sample.accel_m_s2))
+                    rotation = imu.update(ImuSample(sample.t_ns, self.camera_from_imu @ sample.gyro_rad_s,
+                                                    self.camera_from_imu @ sample.accel_m_s2))
                 if rotation is None and imu.ready:
                     rotation = imu.rotation
                 pose = None if rotation is None else rigid(rotation, [0.0, self.height_m, 0.0])

@@ -93,6 +93,7 @@ class TumSource(Source):
         if not self._depth:
             raise SourceError(f"tum: {depth_list} lists no frames")
         self._rgb = _read_list(folder / "rgb.txt") if with_rgb and (folder / "rgb.txt").is_file() else []
+        self._rgb_times = np.array([t for t, _, _ in self._rgb], np.int64)  # for pairing each depth frame
         self._max_rgb_gap_ns = int(max_rgb_gap_s * 1e9)
         truth = folder / "groundtruth.txt"
         self.trajectory = Trajectory.read_tum(truth, max_gap_s=max_pose_gap_s) if truth.is_file() else None
@@ -139,7 +140,7 @@ class TumSource(Source):
 
         if not self._rgb:
             return None
-        times = [t for t, _, _ in self._rgb]
+        times = self._rgb_times
         k = int(np.searchsorted(times, t_ns))
         best = min((i for i in (k - 1, k) if 0 <= i < len(times)), key=lambda i: abs(times[i] - t_ns))
         if abs(times[best] - t_ns) > self._max_rgb_gap_ns:
