@@ -16,7 +16,7 @@ from mutualmocap.parts import PARTS
 from mutualmocap.skeleton import JOINTS
 from mutualmocap.tracking import BodyTracker, OneEuroFilter, PersonSegmenter, TrackerModel
 from mutualmocap.tracking.evaluation import average_precision
-from mutualmocap.tracking.labelled_images import MIRRORED_JOINTS, MIRRORED_PARTS, _mirror
+from mutualmocap.tracking.labelled_images import MIRRORED_JOINTS, MIRRORED_PARTS, _mirror, joint_visibility
 from mutualmocap.tracking.model import MAGIC
 
 K = mm.sensor_profile("xtion-pro-live").intrinsics
@@ -326,6 +326,26 @@ def test_mirroring_swaps_sides_and_undoes_itself():
     assert u_mirrored == pytest.approx(K.width - 1 - u)
 
 
+def test_a_joint_is_visible_only_where_its_own_surface_is_seen():
+    # a torso patch in the middle of the image, a left forearm/wrist patch to its right
+    labels = np.zeros(K.shape, np.uint8)
+    labels[100:140, 140:180] = PARTS.index("torso_upper_left")
+    labels[100:110, 200:210] = PARTS.index("left_wrist")
+    z = 2.5
+    def at(u, v):  # the camera-frame point at pixel (u, v), z metres away
+        return [(u - K.cx) * z / K.fx, (v - K.cy) * z / K.fy, z]
+    joints = np.tile(at(5, 5), (15, 1))  # off the body
+    hand, torso, elbow = JOINTS.index("left_hand"), JOINTS.index("torso"), JOINTS.index("right_elbow")
+    joints[hand] = at(205, 105)     # on its own wrist: seen
+    joints[torso] = at(160, 120)    # on the torso: seen
+    joints[elbow] = at(150, 110)    # projects onto the torso: hidden behind it
+    joints[JOINTS.index("head")] = [0.0, 0.0, -1.0]  # behind the camera
+    seen, on_body = joint_visibility(joints, K, labels)
+    assert seen[hand] and on_body[hand] and seen[torso] and on_body[torso]
+    assert on_body[elbow] and not seen[elbow]
+    assert seen.sum() == 2 and on_body.sum() == 3
+
+
 def test_average_precision():
     assert average_precision(np.array([0.9, 0.8]), np.array([True, True]), 2) == pytest.approx(1.0)
     assert average_precision(np.array([0.9, 0.8]), np.array([False, True]), 1) == pytest.approx(0.5)
@@ -463,3 +483,41 @@ def test_a_limb_joint_with_an_implausible_bone_loses_confidence_not_its_place():
     unweighed = np.ones(15)
     _weigh_by_bone_lengths(joints, unweighed, [])  # a model without learned ratios
     assert (unweighed == 1.0).all()
+
+
+def test_propose_reports_the_parts_it_classified_smoothed_or_not():
+    # a toy-block person in front of the camera: the smoothed and the unsmoothed proposers
+    # classify the same grid pixels, and smoothing only cleans up the toy parts
+    depth = np.zeros(K.shape, np.float32)
+    truth = np.zeros(K.shape, np.uint8)
+    depth[60:180, 140:180] = 2.0
+    truth[60:120, 140:180] = PARTS.index("head_upper_left")
+    truth[120:180, 140:180] = PARTS.index("torso_upper_left")
+    reported = {}
+    for radius in (0, 2):
+        model = toy_model()
+        model.proposal["smoothing_radius"] = radius
+        parts = np.full(K.shape, 255, np.uint8)
+        _, found = BodyTracker(model, smoothing=False).propose(depth, K, parts)
+        assert len(found) == 1
+        reported[radius] = parts
+    classified = reported[0] != 255
+    assert np.array_equal(classified, reported[2] != 255)
+    assert classified.sum() == 60 * 20 and not classified[1::2, :].any()  # every second pixel in x and y
+    right = {r: (p[classified] == truth[classified]).mean() for r, p in reported.items()}
+    assert right[2] >= right[0] >= 0.8, right
+
+
+def test_a_model_file_without_smoothing_settings_reads_with_the_defaults(tmp_path):
+    from mutualmocap.tracking.model import DEFAULT_PROPOSAL
+
+    model = toy_model()
+    for key in ("smoothing_radius", "smoothing_depth_gate_m"):
+        del model.proposal[key]
+    path = tmp_path / "old.mmtrack"
+    model.save(path)
+    loaded = TrackerModel.load(path)
+    assert loaded.proposal == DEFAULT_PROPOSAL
+    loaded.proposal["smoothing_radius"] = 9
+    with pytest.raises(ValueError, match="smoothing radius"):
+        BodyTracker(loaded).propose(np.zeros(K.shape, np.float32), K)

@@ -34,7 +34,7 @@ def rendered_sequence(frames: int = 45, people=((CLIP, 0.0, 0.8, 1.78),)):
     from mutualmocap.synth.mesh_renderer import MeshRenderer
     from mutualmocap.synth.scenarios import _in_place
     from mutualmocap.synth.sensor_noise import sensor_model
-    from mutualmocap.tracking.labelled_images import _floor_mesh, _visible
+    from mutualmocap.tracking.labelled_images import _floor_mesh, joint_visibility
 
     K = mm.sensor_profile("xtion-pro-live").intrinsics
     cast = []
@@ -60,7 +60,7 @@ def rendered_sequence(frames: int = 45, people=((CLIP, 0.0, 0.8, 1.78),)):
             truth = mm.transform_points(camera_from_world, body.tracker_joints(clip, frame))
             labels = np.where((image.object_ids == 3 + k) & (depth > 0), image.labels, 0)
             joints.append(truth)
-            visible.append(_visible(truth, K, labels))
+            visible.append(joint_visibility(truth, K, labels)[0])
         yield K, depth, np.array(joints), np.array(visible), int(frame * 1e9 / 30)
 
 

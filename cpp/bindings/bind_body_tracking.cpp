@@ -95,8 +95,9 @@ void bind_body_tracking(nb::module_& m) {
              [](JointProposer* self, const mutualmocap::BodyPartForest& forest, std::vector<int> part_to_joint,
                 std::vector<float> push_back_m, std::vector<float> bandwidth_m, double fx, double fy, double cx,
                 double cy, int width, int height, int stride, float min_probability, int max_points, int seeds,
-                int iterations, float full_confidence_area_m2) {
+                int iterations, float full_confidence_area_m2, int smoothing_radius, float smoothing_depth_gate_m) {
                  mutualmocap::JointProposalParams p;
+                 p.smoothing_radius = smoothing_radius; p.smoothing_depth_gate_m = smoothing_depth_gate_m;
                  p.stride = stride; p.min_probability = min_probability;
                  p.max_points = max_points; p.seeds = seeds; p.iterations = iterations;
                  p.full_confidence_area_m2 = full_confidence_area_m2;
@@ -105,8 +106,15 @@ void bind_body_tracking(nb::module_& m) {
              },
              "forest"_a, "part_to_joint"_a, "push_back_m"_a, "bandwidth_m"_a, "fx"_a, "fy"_a, "cx"_a, "cy"_a,
              "width"_a, "height"_a, "stride"_a, "min_probability"_a, "max_points"_a, "seeds"_a, "iterations"_a,
-             "full_confidence_area_m2"_a)
+             "full_confidence_area_m2"_a, "smoothing_radius"_a, "smoothing_depth_gate_m"_a)
         .def_prop_ro("joint_count", &JointProposer::joint_count)
+        .def("last_parts",
+             [](const JointProposer& self, LabelsOut parts) {
+                 const auto& k = self.intrinsics();
+                 check_image("parts", parts.shape(0), parts.shape(1), k);
+                 self.last_parts(parts.data());
+             },
+             "parts"_a, "The most probable part of each pixel the last propose() classified, written into parts.")
         .def("propose",
              [](JointProposer& self, Depth depth, Labels labels, int id, int x0, int y0, int x1, int y1,
                 JointsOut joints, ConfidenceOut confidence) {

@@ -45,9 +45,11 @@ JointProposer::JointProposer(BodyPartForest forest, std::vector<int> part_to_joi
         if (!(b >= 0.005f && b <= 1.0f)) throw std::invalid_argument("bandwidth_m: expected values in [0.005, 1] m");
     }
     if (params_.stride < 1 || params_.stride > 16 || !(params_.min_probability >= 0.0f) || params_.max_points < 1 ||
-        params_.seeds < 1 || params_.iterations < 1 || !(params_.full_confidence_area_m2 > 0.0f)) {
+        params_.seeds < 1 || params_.iterations < 1 || !(params_.full_confidence_area_m2 > 0.0f) ||
+        params_.smoothing_radius < 0 || params_.smoothing_radius > 8 || !(params_.smoothing_depth_gate_m > 0.0f)) {
         throw std::invalid_argument(
-            "params: expected stride 1..16, min_probability >= 0, positive counts and area");
+            "params: expected stride 1..16, min_probability >= 0, positive counts and area, smoothing radius 0..8 "
+            "and a depth gate > 0");
     }
     person_depth_.assign(static_cast<std::size_t>(k_.width) * k_.height, 0.0f);
     probabilities_.resize(static_cast<std::size_t>(forest_.classes()));
@@ -85,21 +87,29 @@ void JointProposer::propose(const float* depth, const std::uint8_t* labels, std:
     probabilities_.resize(pixels_.size() * static_cast<std::size_t>(classes));
     forest_.classify_pixels(person_depth_.data(), nullptr, w, h, pixels_.data(), static_cast<int>(pixels_.size()),
                             probabilities_.data());
-    std::vector<float> joint_probability(votes_.size());
+    // Per pixel, its summed probability for each joint's parts; smoothing is linear, so
+    // smoothing these sums is smoothing the part probabilities and summing after.
+    const std::size_t joint_n = votes_.size();
+    joint_probabilities_.assign(pixels_.size() * joint_n, 0.0f);
+    for (std::size_t i = 0; i < pixels_.size(); ++i) {
+        const float* probability = probabilities_.data() + i * static_cast<std::size_t>(classes);
+        float* sums = joint_probabilities_.data() + i * joint_n;
+        for (int c = 0; c < classes; ++c) {
+            const int j = part_to_joint_[static_cast<std::size_t>(c)];
+            if (j >= 0) sums[j] += probability[c];
+        }
+    }
+    find_neighbours(x0, y0, x1, y1);
+    if (params_.smoothing_radius > 0) average_over_neighbours(joint_probabilities_, joint_n, smoothed_);
+    const std::vector<float>& voting = params_.smoothing_radius > 0 ? smoothed_ : joint_probabilities_;
     for (std::size_t i = 0; i < pixels_.size(); ++i) {
         const std::int32_t p = pixels_[i];
         const int x = p % w, y = p / w;
         const float d = person_depth_[static_cast<std::size_t>(p)];
-        const float* probability = probabilities_.data() + i * static_cast<std::size_t>(classes);
-        std::fill(joint_probability.begin(), joint_probability.end(), 0.0f);
-        for (int c = 0; c < classes; ++c) {
-            const int j = part_to_joint_[static_cast<std::size_t>(c)];
-            if (j >= 0) joint_probability[static_cast<std::size_t>(j)] += probability[c];
-        }
         const float point[3] = {(static_cast<float>(x) - cx) * d / fx, (static_cast<float>(y) - cy) * d / fy, d};
         const float footprint = (d / fx) * (d / fy) * stride_area;
-        for (std::size_t j = 0; j < votes_.size(); ++j) {
-            const float pj = joint_probability[j];
+        for (std::size_t j = 0; j < joint_n; ++j) {
+            const float pj = voting[i * joint_n + j];
             if (pj < params_.min_probability || pj <= 0.0f) continue;
             votes_[j].push_back({{point[0], point[1], point[2]}, pj * d * d, pj * footprint});
         }
@@ -181,6 +191,63 @@ void JointProposer::propose(const float* depth, const std::uint8_t* labels, std:
         const float range = std::sqrt(best[0] * best[0] + best[1] * best[1] + best[2] * best[2]);
         const float push = range > 0.0f ? push_back_m_[j] / range : 0.0f;
         for (int a = 0; a < 3; ++a) out[a] = best[a] * (1.0f + push);
+    }
+}
+
+void JointProposer::find_neighbours(int x0, int y0, int x1, int y1) {
+    neighbour_begin_.assign(1, 0);
+    neighbours_.clear();
+    if (params_.smoothing_radius == 0 || pixels_.empty()) return;
+    const int w = k_.width, stride = params_.stride, r = params_.smoothing_radius;
+    const int gx0 = x0 + (stride - x0 % stride) % stride, gy0 = y0 + (stride - y0 % stride) % stride;
+    const int columns = (x1 - gx0) / stride + 1, rows = (y1 - gy0) / stride + 1;
+    grid_index_.assign(static_cast<std::size_t>(columns) * rows, -1);
+    for (std::size_t i = 0; i < pixels_.size(); ++i) {
+        const int x = pixels_[i] % w, y = pixels_[i] / w;
+        grid_index_[static_cast<std::size_t>((y - gy0) / stride) * columns + (x - gx0) / stride] =
+            static_cast<std::int32_t>(i);
+    }
+    const float gate = params_.smoothing_depth_gate_m;
+    for (std::size_t i = 0; i < pixels_.size(); ++i) {
+        const int gx = (pixels_[i] % w - gx0) / stride, gy = (pixels_[i] / w - gy0) / stride;
+        const float d = person_depth_[static_cast<std::size_t>(pixels_[i])];
+        for (int ny = std::max(gy - r, 0); ny <= std::min(gy + r, rows - 1); ++ny) {
+            for (int nx = std::max(gx - r, 0); nx <= std::min(gx + r, columns - 1); ++nx) {
+                const std::int32_t n = grid_index_[static_cast<std::size_t>(ny) * columns + nx];
+                if (n >= 0 &&
+                    std::fabs(person_depth_[static_cast<std::size_t>(pixels_[static_cast<std::size_t>(n)])] - d) < gate) {
+                    neighbours_.push_back(n);  // the pixel itself included
+                }
+            }
+        }
+        neighbour_begin_.push_back(static_cast<std::int32_t>(neighbours_.size()));
+    }
+}
+
+void JointProposer::average_over_neighbours(const std::vector<float>& values, std::size_t channels,
+                                            std::vector<float>& out) const {
+    out.assign(values.size(), 0.0f);
+    for (std::size_t i = 0; i + 1 < neighbour_begin_.size(); ++i) {
+        float* o = out.data() + i * channels;
+        const std::int32_t begin = neighbour_begin_[i], end = neighbour_begin_[i + 1];
+        for (std::int32_t k = begin; k < end; ++k) {
+            const float* in = values.data() + static_cast<std::size_t>(neighbours_[static_cast<std::size_t>(k)]) * channels;
+            for (std::size_t c = 0; c < channels; ++c) o[c] += in[c];
+        }
+        const float scale = 1.0f / static_cast<float>(end - begin);  // >= 1: the pixel itself
+        for (std::size_t c = 0; c < channels; ++c) o[c] *= scale;
+    }
+}
+
+void JointProposer::last_parts(std::uint8_t* parts) const {
+    const std::size_t classes = static_cast<std::size_t>(forest_.classes());
+    std::vector<float> smoothed;
+    if (params_.smoothing_radius > 0) average_over_neighbours(probabilities_, classes, smoothed);
+    const std::vector<float>& probabilities = params_.smoothing_radius > 0 ? smoothed : probabilities_;
+    for (std::size_t i = 0; i < pixels_.size(); ++i) {
+        const float* p = probabilities.data() + i * classes;
+        parts[static_cast<std::size_t>(pixels_[i])] =
+            static_cast<std::uint8_t>(std::max_element(p, p + classes) - p);
     }
 }
 

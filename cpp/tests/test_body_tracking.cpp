@@ -1,6 +1,7 @@
 // Person segmentation and joint proposals (the body tracker's C++ stages).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <stdexcept>
@@ -167,11 +168,38 @@ TEST(JointProposals, FindTheCentresOfTwoToyParts) {
     EXPECT_NEAR(joints[5], 2.0f, 0.01);
     EXPECT_GT(confidence[0], 0.5f);
     EXPECT_GT(confidence[1], 0.5f);
+    float joints_before[6];
+    std::copy(joints, joints + 6, joints_before);
     // nobody with that id: no votes, NaN joints, zero confidence
     proposer.propose(depth.data(), ids.data(), 2, 0, 0, 319, 239, joints, confidence);
     EXPECT_TRUE(std::isnan(joints[0]));
     EXPECT_EQ(confidence[0], 0.0f);
     EXPECT_EQ(confidence[1], 0.0f);
+
+    // With the probabilities smoothed over grid neighbours: the same centres, and the parts it
+    // reports are the truth on the grid pixels (the stride-2 grid) and nowhere else.
+    mutualmocap::JointProposalParams smoothing;
+    smoothing.smoothing_radius = 2;
+    mutualmocap::JointProposer smoothed(forest, {-1, 0, 1}, {0.05f, 0.0f}, {0.06f, 0.06f}, k, smoothing);
+    float smoothed_joints[6], smoothed_confidence[2];
+    smoothed.propose(depth.data(), ids.data(), 1, 140, 70, 169, 149, smoothed_joints, smoothed_confidence);
+    for (int a = 0; a < 6; ++a) EXPECT_NEAR(smoothed_joints[a], joints_before[a], 0.03) << a;
+    std::vector<std::uint8_t> reported(320 * 240, 255);
+    smoothed.last_parts(reported.data());
+    int classified = 0, right = 0;
+    for (int y = 0; y < 240; ++y) {
+        for (int x = 0; x < 320; ++x) {
+            const std::size_t p = static_cast<std::size_t>(y) * 320 + x;
+            if (x % 2 != 0 || y % 2 != 0 || parts[p] == 0) {
+                EXPECT_EQ(reported[p], 255) << x << "," << y;
+                continue;
+            }
+            ++classified;
+            right += reported[p] == parts[p];
+        }
+    }
+    EXPECT_EQ(classified, 15 * 40);
+    EXPECT_GE(right, classified * 95 / 100);
 }
 
 TEST(JointProposals, RejectBadConfiguration) {
@@ -192,6 +220,14 @@ TEST(JointProposals, RejectBadConfiguration) {
     EXPECT_THROW(mutualmocap::JointProposer(forest, {-1, 0, 0}, {0.0f}, {0.06f, 0.06f}, k, ok), std::invalid_argument);
     mutualmocap::JointProposalParams bad;
     bad.stride = 0;
+    EXPECT_THROW(mutualmocap::JointProposer(forest, {-1, 0, 0}, {0.0f}, {0.06f}, k, bad), std::invalid_argument);
+    for (const int radius : {-1, 9}) {
+        bad = ok;
+        bad.smoothing_radius = radius;
+        EXPECT_THROW(mutualmocap::JointProposer(forest, {-1, 0, 0}, {0.0f}, {0.06f}, k, bad), std::invalid_argument);
+    }
+    bad = ok;
+    bad.smoothing_depth_gate_m = 0.0f;
     EXPECT_THROW(mutualmocap::JointProposer(forest, {-1, 0, 0}, {0.0f}, {0.06f}, k, bad), std::invalid_argument);
 }
 

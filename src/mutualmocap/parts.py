@@ -35,7 +35,8 @@ from __future__ import annotations
 
 from .skeleton import JOINTS
 
-__all__ = ["BACKGROUND", "PARTS", "PART_INDEX", "PART_TO_JOINT", "JOINT_PARTS", "parts_for_joint"]
+__all__ = ["BACKGROUND", "PARTS", "PART_INDEX", "PART_TO_JOINT", "JOINT_PARTS", "JOINT_SURFACE_PARTS",
+           "parts_for_joint"]
 
 BACKGROUND = 0  # the label of pixels that are not a person
 
@@ -111,6 +112,28 @@ JOINT_PARTS: dict[str, tuple[str, ...]] = {
     joint: tuple(p for p in PARTS[1:] if PART_TO_JOINT[p] == joint) for joint in JOINTS
 }
 
+# For each tracker joint, the parts that meet at it: the joint region and the segments on
+# either side. A joint is seen (not hidden behind the body) when the surface at its projection
+# belongs to one of them; a hand behind the back projects onto the torso and is not seen.
+_HEAD_PARTS = ("head_upper_left", "head_upper_right", "head_lower_left", "head_lower_right")
+_TORSO_PARTS = ("torso_upper_left", "torso_upper_right", "torso_lower_left", "torso_lower_right")
+JOINT_SURFACE_PARTS: dict[str, tuple[str, ...]] = {
+    "head": _HEAD_PARTS + ("neck",),
+    "neck": ("neck", "head_lower_left", "head_lower_right", "torso_upper_left", "torso_upper_right"),
+    "torso": _TORSO_PARTS,
+}
+for _side in ("left", "right"):
+    JOINT_SURFACE_PARTS.update({
+        f"{_side}_shoulder": (f"{_side}_shoulder", f"{_side}_upper_arm"),
+        f"{_side}_elbow": (f"{_side}_upper_arm", f"{_side}_elbow", f"{_side}_forearm"),
+        f"{_side}_hand": (f"{_side}_forearm", f"{_side}_wrist", f"{_side}_hand"),
+        f"{_side}_hip": (f"{_side}_hip", f"{_side}_thigh"),
+        f"{_side}_knee": (f"{_side}_thigh", f"{_side}_knee", f"{_side}_shin"),
+        f"{_side}_foot": (f"{_side}_shin", f"{_side}_ankle", f"{_side}_foot"),
+    })
+del _side
+JOINT_SURFACE_PARTS = {joint: JOINT_SURFACE_PARTS[joint] for joint in JOINTS}  # in joint order
+
 
 def parts_for_joint(joint: str) -> tuple[str, ...]:
     """The parts whose pixels vote for tracker joint ``joint`` (a name in ``skeleton.JOINTS``)."""
@@ -130,6 +153,10 @@ def _check_tables() -> None:
     missing = [j for j, parts in JOINT_PARTS.items() if not parts]
     if missing:
         raise RuntimeError(f"PART_TO_JOINT: joints without a part: {missing}")
+    for joint, parts in JOINT_SURFACE_PARTS.items():
+        if not set(JOINT_PARTS[joint]) <= set(parts) <= set(PARTS[1:]):
+            raise RuntimeError(f"JOINT_SURFACE_PARTS[{joint!r}]: expected body parts including the joint's "
+                               f"voting parts {JOINT_PARTS[joint]}, got {parts}")
 
 
 _check_tables()

@@ -244,13 +244,16 @@ class BodyTracker(Tracker):
             proposer = _core.JointProposer(self.model.forest, _VOTE_OF_PART, self.model.push_back_m,
                                            self.model.bandwidth_m, *key, int(p["stride"]),
                                            float(p["min_probability"]), int(p["max_points"]), int(p["seeds"]),
-                                           int(p["iterations"]), float(p["full_confidence_area_m2"]))
+                                           int(p["iterations"]), float(p["full_confidence_area_m2"]),
+                                           int(p["smoothing_radius"]), float(p["smoothing_depth_gate_m"]))
             self._stages[key] = (PersonSegmenter(intrinsics), proposer)
         return self._stages[key]
 
-    def propose(self, depth_m, intrinsics: Intrinsics):
+    def propose(self, depth_m, intrinsics: Intrinsics, parts: np.ndarray | None = None):
         """Stages 1 and 2 only: (labels, [(segment, joints (15, 3) with NaN where no vote,
-        confidence (15,))])."""
+        confidence (15,))]). parts: an (H, W) uint8 image that receives, at every pixel the
+        proposals classified, its most probable part (the smoothed probabilities the joints were
+        found from); other pixels are left as they are."""
         if not isinstance(intrinsics, Intrinsics):
             raise TypeError(f"intrinsics: expected mutualmocap.Intrinsics, got {type(intrinsics).__name__}")
         depth_m = check_depth_image(depth_m, intrinsics)
@@ -261,6 +264,8 @@ class BodyTracker(Tracker):
             joints = np.empty((len(JOINTS), 3), np.float32)
             confidence = np.empty(len(JOINTS), np.float32)
             proposer.propose(depth_m, labels, s.id, *s.box, joints, confidence)
+            if parts is not None:
+                proposer.last_parts(parts)
             joints = joints.astype(np.float64)
             joints[:, 1] += self._vertical_offset  # NaN (no vote) stays NaN
             confidence = confidence.astype(np.float64)

@@ -25,13 +25,13 @@ import numpy as np
 from ..camera import Intrinsics, sensor_profile
 from ..geometry import (camera_pose, invert_rigid, quaternion_from_rotation, rotation_from_quaternion, rotation_y,
                         slerp, transform_points)
-from ..parts import PART_INDEX, PARTS
+from ..parts import JOINT_SURFACE_PARTS, PART_INDEX, PARTS
 from ..skeleton import JOINTS
 from ..synth.motion import Motion
 from .segmentation import PersonSegmenter
 
 __all__ = ["LabelledImage", "PoseSource", "CameraRange", "render_labelled_images", "MIRRORED_PARTS",
-           "MIRRORED_JOINTS", "load_clips"]
+           "MIRRORED_JOINTS", "joint_visibility", "load_clips"]
 
 FLOOR_OBJECT_ID = 2
 PERSON_OBJECT_ID = 1
@@ -56,13 +56,19 @@ def _swap_sides(names: Sequence[str]) -> np.ndarray:
 
 MIRRORED_PARTS = _swap_sides(PARTS)    # label -> the label of the same part on the other side
 MIRRORED_JOINTS = _swap_sides(JOINTS)
+# per joint, a lookup over labels: True for the parts that meet at the joint
+_SURFACE_OF_JOINT = np.zeros((len(JOINTS), 256), bool)
+for _j, _joint in enumerate(JOINTS):
+    _SURFACE_OF_JOINT[_j, [PART_INDEX[p] for p in JOINT_SURFACE_PARTS[_joint]]] = True
+del _j, _joint
 
 
 @dataclass(frozen=True)
 class LabelledImage:
     """depth_m: (H, W) float32, the segmented person (0 elsewhere). labels: (H, W) uint8 part
     labels on the person's pixels (0 elsewhere). joints: (15, 3) ground-truth joints in the
-    camera frame, metres. visible: (15,) the joint projects onto the person's own pixels.
+    camera frame, metres. visible: (15,) the joint's own surface is seen (:func:`joint_visibility`;
+    a joint hidden behind the body is not visible).
     source: "clip", "blend" or "procedural"."""
 
     depth_m: np.ndarray
@@ -223,7 +229,7 @@ def render_labelled_images(count: int, *, seed: int, poses: PoseSource, bodies: 
         part_labels = np.where(mask & person, ideal.labels, 0).astype(np.uint8)
         cut = np.where(mask, depth, 0.0).astype(np.float32)
         joints_camera = transform_points(camera_from_world, joints)
-        visible = _visible(joints_camera, K, part_labels)
+        visible, _ = joint_visibility(joints_camera, K, part_labels)
         full = depth
         if rng.uniform() < mirror_share:
             cut, part_labels, joints_camera, visible = _mirror(cut, part_labels, joints_camera, visible, K)
@@ -234,17 +240,27 @@ def render_labelled_images(count: int, *, seed: int, poses: PoseSource, bodies: 
     return out
 
 
-def _visible(joints_camera: np.ndarray, K: Intrinsics, labels: np.ndarray) -> np.ndarray:
-    """A joint is visible when it projects onto one of the person's pixels (within 2 px)."""
-    visible = np.zeros(len(joints_camera), bool)
+def joint_visibility(joints_camera: np.ndarray, K: Intrinsics, labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(seen, on_body), each (15,) bool, for joints in the camera frame over an image's part
+    labels. on_body: the joint projects onto one of the person's pixels (within 2 px). seen: the
+    pixels there (within 2 px) include a part that meets at the joint
+    (:data:`~mutualmocap.parts.JOINT_SURFACE_PARTS`), so the joint's own surface is what the
+    camera sees; a joint on the body but not seen is hidden behind the body (a hand behind the
+    back projects onto the torso)."""
+    seen = np.zeros(len(joints_camera), bool)
+    on_body = np.zeros(len(joints_camera), bool)
     for j, point in enumerate(joints_camera):
         if point[2] <= 0.05:
             continue
         u, v = K.project(point[None])[0]
         x, y = int(round(u)), int(round(v))
         x0, x1, y0, y1 = max(x - 2, 0), min(x + 3, K.width), max(y - 2, 0), min(y + 3, K.height)
-        visible[j] = x0 < x1 and y0 < y1 and bool((labels[y0:y1, x0:x1] > 0).any())
-    return visible
+        if x0 >= x1 or y0 >= y1:
+            continue
+        window = labels[y0:y1, x0:x1]
+        on_body[j] = bool((window > 0).any())
+        seen[j] = bool(_SURFACE_OF_JOINT[j][window].any())
+    return seen, on_body
 
 
 def _mirror(depth, labels, joints, visible, K: Intrinsics):

@@ -34,6 +34,8 @@ DEFAULT_PROPOSAL = {
     "seeds": 4,
     "iterations": 12,
     "full_confidence_area_m2": 0.0015,
+    "smoothing_radius": 2,
+    "smoothing_depth_gate_m": 0.05,
 }
 
 
