@@ -3,7 +3,7 @@ skeletons drawn on depth, on test images of the held-out CMU clips (never seen i
 
     python scripts/tracker_pictures.py [--data ../shared/data] [--model MODEL] [--count 4]
 
-Writes docs/images/tracker-labels.png (rows: depth, true parts, predicted parts) and
+Writes docs/images/tracker-labels.png (rows: depth, true parts, the tracker's parts) and
 docs/images/tracker-skeletons.png (grey depth with the true skeleton in white and the tracked
 one in green, a joint's dot bright when its confidence is high).
 """
@@ -18,7 +18,6 @@ import numpy as np
 
 import mutualmocap as mm
 from mutualmocap.io.images import colourise_depth, write_rgb_png
-from mutualmocap.parts import PARTS
 from mutualmocap.skeleton import JOINT_INDEX
 from mutualmocap.tracking import BONES, BodyTracker
 from mutualmocap.tracking.training import held_out_images
@@ -56,11 +55,15 @@ def main() -> int:
                          body_assets=args.data / "bodymodel" / "makehuman", seed=21, keep_full=True)
     tracker = BodyTracker(args.model, smoothing=False)
     colours = label_colours()
-    probabilities = np.zeros(K.shape + (len(PARTS),), np.float32)
+    parts = np.empty(K.shape, np.uint8)
     depth_row, truth_row, predicted_row, skeleton_row = [], [], [], []
     for image in images:
-        tracker.model.forest.classify(image.depth_m, None, probabilities)
-        predicted = np.where(image.depth_m > 0, probabilities.argmax(axis=2), 0)
+        # the tracker's own parts (smoothed probabilities, every second pixel in x and y), each
+        # shown over its 2 x 2 block
+        parts.fill(255)
+        tracker.propose(image.depth_m, K, parts)
+        block = np.repeat(np.repeat(parts[::2, ::2], 2, axis=0), 2, axis=1)[:K.height, :K.width]
+        predicted = np.where((image.depth_m > 0) & (block != 255), block, 0)
         depth_row.append(colourise_depth(image.depth_m, 0.5, 4.0))
         truth_row.append(colours[image.labels])
         predicted_row.append(colours[predicted])

@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-import mutualmocap as mm
 from mutualmocap.session.fusion import HEAD, Observation, SessionFusion, associate, fuse_joints, head_from_headset
 from mutualmocap.skeleton import JOINTS
 

@@ -6,7 +6,6 @@ missing files, mismatched timestamps and corrupt PNGs give clear errors and writ
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -76,13 +76,13 @@ def test_tracking_a_held_out_clip():
         errors.append(np.linalg.norm(person.joints - truth[0], axis=1)[visible[0]])
     errors = np.concatenate(errors)
     assert ids == {1}  # one track all along
-    assert errors.mean() < 0.14, f"mean error of visible joints {errors.mean() * 1e3:.0f} mm"
-    assert np.median(errors) < 0.09  # the shipped model: 89 mm mean, 54 mm median
+    assert errors.mean() < 0.11, f"mean error of visible joints {errors.mean() * 1e3:.0f} mm"
+    assert np.median(errors) < 0.07  # the shipped model: 75 mm mean, 47 mm median
 
 
 def test_tracking_two_people_side_by_side():
     # two held-out clips on two bodies, 1.4 m apart: each keeps its own track id, and each
-    # track's joints follow its own person (the shipped model: 74 mm and 34 mm mean error)
+    # track's joints follow its own person (the shipped model: 59 mm and 31 mm mean error)
     tracker = mm.BodyTracker()
     errors = {0: [], 1: []}
     owner: dict[int, int] = {}
@@ -99,4 +99,4 @@ def test_tracking_two_people_side_by_side():
     assert sorted(owner.values()) == [0, 1] and len(owner) == 2
     for k, e in errors.items():
         e = np.concatenate(e)
-        assert e.mean() < 0.12, f"person {k}: mean error of visible joints {e.mean() * 1e3:.0f} mm"
+        assert e.mean() < 0.09, f"person {k}: mean error of visible joints {e.mean() * 1e3:.0f} mm"
