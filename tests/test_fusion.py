@@ -106,6 +106,34 @@ def test_the_session_keeps_ids_puts_heads_at_headsets_and_keeps_the_unseen():
     assert any(p.person == guest_id for p in back)
 
 
+def test_a_joint_nobody_sees_now_stays_where_it_was_last_seen_relative_to_the_head():
+    headsets = {"a": hmd_at(0, 0), "b": hmd_at(0.3, 2.0, math.pi)}
+    fusion = SessionFusion()
+    first_body = body_at(headsets["b"])
+    knee, foot = JOINTS.index("left_knee"), JOINTS.index("left_foot")
+    first_body[knee] += [0.0, 0.1, -0.2]  # a knee raised forward (b faces -Z)
+    supported = np.ones(15, bool)
+    supported[foot] = False               # the foot hidden from the start, the observer's guess junk
+    junk = first_body.copy()
+    junk[foot] += [0.7, -0.4, 0.9]
+    fusion.update(0, [observe("a", 1, junk, supported=supported)], headsets)
+    # b walks 1 m along x and turns to face +X; the knee is now hidden too, the observer's
+    # value for it junk as well
+    headsets["b"] = hmd_at(1.3, 2.0, math.pi / 2)
+    moved_body = body_at(headsets["b"])
+    hidden = supported.copy()
+    hidden[knee] = False
+    later = moved_body.copy()
+    later[[knee, foot]] += 0.8
+    b = next(p for p in fusion.update(1, [observe("a", 1, later, supported=hidden)], headsets) if p.user == "b")
+    assert not b.seen[knee] and not b.seen[foot] and b.seen[JOINTS.index("torso")]
+    # the knee: raised forward as last seen, turned with the headset (forward is now +X)
+    expected_knee = moved_body[knee] + [0.2, 0.1, 0.0]
+    assert np.allclose(b.joints[knee], expected_knee, atol=1e-6)
+    # the foot was never seen: a standing body's, hung from the head
+    assert np.allclose(b.joints[foot], moved_body[foot], atol=1e-6)
+
+
 ASSETS = __import__("pathlib").Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bodymodel" / "makehuman"
 
 
@@ -113,7 +141,8 @@ ASSETS = __import__("pathlib").Path(__file__).resolve().parents[1].parent / "sha
 def test_the_group_scenario_end_to_end():
     # four users at a table, every headset's recording through the node: skeletons go to the
     # right headset (issue 6: >= 99 %), and where two observers see someone, the fused body is
-    # better than the average observer's (docs/fusion.md: 8 s, seeds 0-3)
+    # better than the average observer's and than the best one's (docs/fusion.md: 8 s, seeds
+    # 0-3; this seed: 111 mm fused, 137 mm best, 234 mm mean)
     from mutualmocap.session.evaluation import evaluate_fusion
 
     result = evaluate_fusion("group", seed=3, seconds=8.0, frame_rate_hz=10.0, body_assets=ASSETS)
@@ -121,3 +150,4 @@ def test_the_group_scenario_end_to_end():
     assert result["association_share"] >= 0.99, result
     assert result["multi_view_frames"] >= 5 and result["fused_better_share"] >= 0.8, result
     assert result["fused_mm"] < result["mean_single_mm"], result
+    assert result["fused_mm"] <= result["best_single_mm"], result

@@ -7,9 +7,9 @@ docs/fusion.md). Pure functions and one stateful class, no transport: the hub ca
 - :func:`fuse_joints`: per joint, the confidence-weighted mean of the observers that support
   it, after dropping those farther than ``outlier_m`` from the weighted median.
 - :class:`SessionFusion`: keeps the session's people (ids that last), fuses each state, puts the
-  head of a headset user at their headset, and keeps someone nobody sees: the head and heading
-  from their headset, the rest of the body as last seen relative to them (or a standing body),
-  marked unseen.
+  head of a headset user at their headset, and places every joint nobody sees now where it was
+  last seen relative to the head and heading (or where a standing body has it), marked unseen.
+  Someone nobody sees at all keeps the head and heading from their headset and such a body.
 """
 
 from __future__ import annotations
@@ -149,8 +149,9 @@ class SessionFusion:
         self.outlier_m = outlier_m
         self._user_person: dict[str, int] = {}
         self._track_person: dict[tuple[str, int], int] = {}
-        # person -> their body last seen, relative to the head, in their facing frame (3, 15)
-        self._last: dict[int, np.ndarray] = {}
+        # person -> each joint where it was last seen, relative to the head in the person's
+        # facing frame (15, 3); NaN for a joint never seen
+        self._seen_body: dict[int, np.ndarray] = {}
         self._next = 1
         self.last_owners: list[str] = []
         self._template = None
@@ -197,7 +198,7 @@ class SessionFusion:
                     confidence[HEAD] = 1.0
                     seen[HEAD] = True
                 heading = float(heading_rad(headset)) if headset is not None else self._body_heading(joints)
-                self._last[person] = rotation_y(-heading) @ (joints - joints[HEAD]).T
+                self._place_unseen(person, joints, seen, heading)
             elif headset is not None:
                 joints, confidence, seen = self._fallback(person, headset)
             else:
@@ -221,18 +222,29 @@ class SessionFusion:
         across = joints[JOINTS.index("left_shoulder")] - joints[JOINTS.index("right_shoulder")]
         return math.atan2(-across[2], across[0])
 
+    def _place_unseen(self, person: int, joints: np.ndarray, seen: np.ndarray, heading: float) -> None:
+        """Remembers the seen joints relative to the head and heading, and puts each joint nobody
+        sees now where it was last seen relative to them, or, never seen, where a standing body
+        has it. The head is the anchor and stays. An observer's value for a joint it does not support is its tracker's guess (held
+        from long ago, or the parent joint's); under a table or behind the body that guess can
+        be a metre off, and the person's own last seen pose is the better one."""
+        turn = rotation_y(heading)
+        memory = self._seen_body.setdefault(person, np.full((len(JOINTS), 3), np.nan))
+        memory[seen] = (turn.T @ (joints[seen] - joints[HEAD]).T).T
+        unseen = ~seen
+        unseen[HEAD] = False  # the anchor: the headset's, or the fused one
+        if not unseen.any():
+            return
+        if self._template is None:
+            self._template = _standing_body()
+        body = np.where(np.isfinite(memory), memory, self._template)
+        joints[unseen] = joints[HEAD] + (turn @ body[unseen].T).T
+
     def _fallback(self, person: int, headset: np.ndarray):
-        head = head_from_headset(headset)
-        heading = float(heading_rad(headset))
-        last = self._last.get(person)
-        if last is not None:
-            body = (rotation_y(heading) @ last).T
-        else:
-            if self._template is None:
-                self._template = _standing_body()
-            body = (rotation_y(heading) @ self._template.T).T
-        joints = head + body
+        joints = np.zeros((len(JOINTS), 3))
+        joints[HEAD] = head_from_headset(headset)
+        seen = np.zeros(len(JOINTS), bool)
+        self._place_unseen(person, joints, seen, float(heading_rad(headset)))
         confidence = np.zeros(len(JOINTS))
         confidence[HEAD] = 1.0
-        seen = np.zeros(len(JOINTS), bool)
         return joints, confidence, seen
