@@ -7,6 +7,14 @@ python3 -m venv .venv
 . .venv/bin/activate
 python -m pip install -q --upgrade pip
 python -m pip install -q ".[test,realsense]"
+# Blender as a Python module, for the BVH tests that read our files with Blender's own
+# importer (tests/test_bvh_blender.py); it pins its own NumPy, so it gets its own environment.
+if [ ! -x .venv-blender/bin/python ] || ! .venv-blender/bin/python -c "import bpy" 2>/dev/null; then
+  python3 -m venv .venv-blender
+  .venv-blender/bin/python -m pip install -q --upgrade pip
+  .venv-blender/bin/python -m pip install -q "bpy==5.0.1"
+fi
+export MUTUALMOCAP_BLENDER_PYTHON="$PWD/.venv-blender/bin/python"
 # From outside the checkout, so `import mutualmocap` is the installed package, not src/.
 (cd /tmp && python -m pytest "$OLDPWD/tests" -q)
 for config in release sanitize; do
