@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from mutualmocap.session.fusion import _standing_body, head_from_headset
-from mutualmocap.session.hub import Hub, NodeClient, NodeMessages, free_port_pair
+from mutualmocap.session.hub import MAX_CATCH_UP_TICKS, Hub, NodeClient, NodeMessages, due_ticks, free_port_pair
 from mutualmocap.session.protocol import Heartbeat, encode
 
 
@@ -110,6 +110,19 @@ def test_the_hub_survives_garbage_duplicates_and_a_rejoin(hub):
         assert until(lambda: hub.states_sent > sent + 5)
     finally:
         sender.close()
+
+
+def test_after_a_stall_every_overdue_tick_gets_a_state_on_the_grid():
+    period = 16_666_667
+    assert due_ticks(1000, 999, period) == ([], 0, 1000)            # not yet
+    assert due_ticks(1000, 1000, period) == ([1000], 0, 1000 + period)
+    # a 40 ms stall: three ticks overdue, all published, the grid kept
+    ticks, skipped, after = due_ticks(1000, 1000 + 40_000_000, period)
+    assert ticks == [1000, 1000 + period, 1000 + 2 * period] and skipped == 0 and after == 1000 + 3 * period
+    # a long stall: only the newest MAX_CATCH_UP_TICKS, the older ones skipped and counted
+    ticks, skipped, after = due_ticks(0, 10 * period + 5, period)
+    assert skipped == 11 - MAX_CATCH_UP_TICKS and len(ticks) == MAX_CATCH_UP_TICKS
+    assert ticks[-1] == 10 * period and after == 11 * period
 
 
 def test_bad_rate_is_named():

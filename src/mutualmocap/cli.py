@@ -674,7 +674,8 @@ def _hub(args) -> int:
             sink.close()
     late = (f"sent {hub.lateness_ms(50):.2f} ms after the tick (p50), {hub.lateness_ms(99):.2f} ms (p99)"
             if hub.lateness_ns else "no state sent")
-    print(f"hub: stopped after {time.monotonic() - start:.1f} s, {hub.states_sent} states {late}, nodes: "
+    skipped = f" ({hub.skipped_ticks} ticks skipped after stalls)" if hub.skipped_ticks else ""
+    print(f"hub: stopped after {time.monotonic() - start:.1f} s, {hub.states_sent} states {late}{skipped}, nodes: "
           f"{', '.join(sorted(hub.nodes)) or 'none'}")
     return 0
 

@@ -44,6 +44,25 @@ log = logging.getLogger("mutualmocap.hub")
 HUB_ID = "hub"
 
 
+# After a stall, at most this many overdue ticks are published at once (each its own state on
+# the tick grid); older ones are skipped and counted. 4 ticks is 67 ms at 60 Hz.
+MAX_CATCH_UP_TICKS = 4
+
+
+def due_ticks(next_tick_ns: int, now_ns: int, period_ns: int) -> tuple[list[int], int, int]:
+    """(the ticks to publish now, how many are skipped, the next tick) for a hub whose next tick
+    is ``next_tick_ns`` at ``now_ns``. The ticks stay on their grid: after a stall the overdue
+    ticks all get a state (a subscriber sees no gap), except the oldest beyond
+    :data:`MAX_CATCH_UP_TICKS`."""
+    if now_ns < next_tick_ns:
+        return [], 0, next_tick_ns
+    due = (now_ns - next_tick_ns) // period_ns + 1
+    skipped = max(0, due - MAX_CATCH_UP_TICKS)
+    first = next_tick_ns + skipped * period_ns
+    ticks = [first + k * period_ns for k in range(due - skipped)]
+    return ticks, skipped, ticks[-1] + period_ns
+
+
 def _now_ns() -> int:
     return time.monotonic_ns()
 
@@ -98,6 +117,7 @@ class Hub:
         self.last_state: SessionState | None = None
         # per state, how long after its tick it was sent: the hub's own added latency
         self.lateness_ns: deque[int] = deque(maxlen=1_000_000)
+        self.skipped_ticks = 0  # ticks that got no state: a stall longer than MAX_CATCH_UP_TICKS
         self._seq = 0
         self._stop = threading.Event()
         # outputs that take every state (``send(state)``), e.g. the VMC sink (:mod:`.vmc`)
@@ -194,11 +214,10 @@ class Hub:
             if self.recorder is not None and _now_ns() - self._recorder_flushed_ns >= 1_000_000_000:
                 self.recorder.flush()  # at least each second, even when nothing arrives
                 self._recorder_flushed_ns = _now_ns()
-            if _now_ns() >= next_state:
-                self.tick(next_state)
-                next_state += self.period_ns
-                if next_state < _now_ns():  # fell behind (a stall): skip, never burst
-                    next_state = _now_ns() + self.period_ns
+            ticks, skipped, next_state = due_ticks(next_state, _now_ns(), self.period_ns)
+            self.skipped_ticks += skipped
+            for t in ticks:
+                self.tick(t)
 
     def _read_monitors(self) -> None:
         from zmq.utils.monitor import recv_monitor_message
