@@ -225,9 +225,10 @@ class SessionFusion:
     def _place_unseen(self, person: int, joints: np.ndarray, seen: np.ndarray, heading: float) -> None:
         """Remembers the seen joints relative to the head and heading, and puts each joint nobody
         sees now where it was last seen relative to them, or, never seen, where a standing body
-        has it. The head is the anchor and stays. An observer's value for a joint it does not support is its tracker's guess (held
-        from long ago, or the parent joint's); under a table or behind the body that guess can
-        be a metre off, and the person's own last seen pose is the better one."""
+        has it. The head is the anchor and stays. An observer's value for a joint it does not
+        support is its tracker's guess (held from long ago, or the parent joint's); under a
+        table or behind the body that guess can be a metre off, and the person's own last seen
+        pose is the better one."""
         turn = rotation_y(heading)
         memory = self._seen_body.setdefault(person, np.full((len(JOINTS), 3), np.nan))
         memory[seen] = (turn.T @ (joints[seen] - joints[HEAD]).T).T
