@@ -7,6 +7,7 @@ import socket
 import struct
 
 import numpy as np
+import pytest
 
 from mutualmocap.session.vmc import BONES, VMC_PORT, VmcSink, bone_rotations, osc_message, vmc_bundle
 from mutualmocap.skeleton import JOINTS
@@ -80,6 +81,28 @@ def test_the_bundle_holds_every_bone_in_unity_axes():
     assert messages[1][1] == [1.5]
 
 
+def test_python_osc_reads_the_bundle_as_we_wrote_it():
+    # python-osc, the OSC library many VMC tools are built on, parses our bytes independently:
+    # the same messages, in order, with the same arguments and types
+    from pythonosc.osc_bundle import OscBundle
+    from pythonosc.osc_message import OscMessage
+
+    data = vmc_bundle(t_pose() + [0.3, 0.0, 2.0], 1.5)
+    assert OscBundle.dgram_is_bundle(data)
+    bundle = OscBundle(data)
+    theirs = [(m.address, list(m.params)) for m in bundle]
+    assert all(isinstance(m, OscMessage) for m in bundle)
+    ours = parse_bundle(data)
+    assert [a for a, _ in theirs] == [a for a, _ in ours]
+    for (address, their_args), (_, our_args) in zip(theirs, ours):
+        assert len(their_args) == len(our_args), address
+        for theirs_value, ours_value in zip(their_args, our_args):
+            assert type(theirs_value) is type(ours_value), address
+            assert theirs_value == pytest.approx(ours_value) if isinstance(ours_value, float) else theirs_value == ours_value
+    root = next(args for address, args in theirs if address == "/VMC/Ext/Root/Pos")
+    assert root[0] == "root" and len(root) == 8
+
+
 def test_mirroring_keeps_a_turn_about_the_vertical_a_turn_the_other_way():
     # a body turned 90 degrees to its left about +Y (right-handed) is turned the other way in
     # Unity's left-handed axes: the Hips quaternion's y flips sign
@@ -135,7 +158,6 @@ def test_the_sink_sends_one_stream_per_person():
 
 
 def test_osc_refuses_booleans():
-    import pytest
 
     with pytest.raises(TypeError, match="booleans"):
         osc_message("/x", True)
