@@ -7,7 +7,54 @@
 #include <stdexcept>
 #include <string>
 
+#include "mutualmocap/cpu_dispatch.hpp"
+#include "mutualmocap/exp_negative.hpp"
+
 namespace mutualmocap {
+
+namespace {
+
+struct KernelSums {
+    double x, y, z, weight;
+};
+
+// One mean-shift step's sums over the votes (x, y, z, weight as arrays): the Gaussian kernel
+// exp(-|v - m|^2 inv_b2) times each vote's weight, and that times its position. Eight partial
+// sums per quantity, so that the loop vectorises; summed in double at the end.
+MUTUALMOCAP_CLONES KernelSums kernel_sums(const float* x, const float* y, const float* z, const float* weight,
+                                          std::size_t n, const float m[3], float inv_b2) {
+    constexpr std::size_t kLanes = 8;
+    float sx[kLanes] = {}, sy[kLanes] = {}, sz[kLanes] = {}, sw[kLanes] = {};
+    std::size_t i = 0;
+    for (; i + kLanes <= n; i += kLanes) {
+        for (std::size_t l = 0; l < kLanes; ++l) {
+            const float dx = x[i + l] - m[0], dy = y[i + l] - m[1], dz = z[i + l] - m[2];
+            const float k = weight[i + l] * exp_negative((dx * dx + dy * dy + dz * dz) * inv_b2);
+            sx[l] += k * x[i + l];
+            sy[l] += k * y[i + l];
+            sz[l] += k * z[i + l];
+            sw[l] += k;
+        }
+    }
+    for (; i < n; ++i) {
+        const float dx = x[i] - m[0], dy = y[i] - m[1], dz = z[i] - m[2];
+        const float k = weight[i] * exp_negative((dx * dx + dy * dy + dz * dz) * inv_b2);
+        sx[0] += k * x[i];
+        sy[0] += k * y[i];
+        sz[0] += k * z[i];
+        sw[0] += k;
+    }
+    KernelSums out{0.0, 0.0, 0.0, 0.0};
+    for (std::size_t l = 0; l < kLanes; ++l) {
+        out.x += sx[l];
+        out.y += sy[l];
+        out.z += sz[l];
+        out.weight += sw[l];
+    }
+    return out;
+}
+
+}  // namespace
 
 JointProposer::JointProposer(BodyPartForest forest, std::vector<int> part_to_joint, std::vector<float> push_back_m,
                              std::vector<float> bandwidth_m, const Intrinsics& intrinsics,
@@ -153,25 +200,28 @@ void JointProposer::propose(const float* depth, const std::uint8_t* labels, std:
             const Vote& v = sample_[heaviest[i]];
             starts.push_back({v.point[0], v.point[1], v.point[2]});
         }
+        // the sample as arrays, for the vectorised kernel sums
+        const std::size_t n = sample_.size();
+        sample_x_.resize(n); sample_y_.resize(n); sample_z_.resize(n); sample_weight_.resize(n);
+        for (std::size_t i = 0; i < n; ++i) {
+            sample_x_[i] = sample_[i].point[0];
+            sample_y_[i] = sample_[i].point[1];
+            sample_z_[i] = sample_[i].point[2];
+            sample_weight_[i] = sample_[i].weight;
+        }
         float best[3] = {starts[0][0], starts[0][1], starts[0][2]};
         double best_density = -1.0;
         for (const auto& start : starts) {
             float m[3] = {start[0], start[1], start[2]};
             double density = 0.0;
             for (int it = 0; it < params_.iterations; ++it) {
-                double s[3] = {0, 0, 0}, sw = 0.0;
-                for (const Vote& v : sample_) {
-                    const float dx = v.point[0] - m[0], dy = v.point[1] - m[1], dz = v.point[2] - m[2];
-                    const float k = v.weight * std::exp(-(dx * dx + dy * dy + dz * dz) * inv_b2);
-                    s[0] += static_cast<double>(k) * v.point[0];
-                    s[1] += static_cast<double>(k) * v.point[1];
-                    s[2] += static_cast<double>(k) * v.point[2];
-                    sw += k;
-                }
+                const KernelSums sums = kernel_sums(sample_x_.data(), sample_y_.data(), sample_z_.data(),
+                                                    sample_weight_.data(), n, m, inv_b2);
+                const double sw = sums.weight;
                 density = sw;
                 if (!(sw > 0.0)) break;
-                const float next[3] = {static_cast<float>(s[0] / sw), static_cast<float>(s[1] / sw),
-                                       static_cast<float>(s[2] / sw)};
+                const float next[3] = {static_cast<float>(sums.x / sw), static_cast<float>(sums.y / sw),
+                                       static_cast<float>(sums.z / sw)};
                 const float moved = std::fabs(next[0] - m[0]) + std::fabs(next[1] - m[1]) + std::fabs(next[2] - m[2]);
                 m[0] = next[0]; m[1] = next[1]; m[2] = next[2];
                 if (moved < 1e-4f) break;

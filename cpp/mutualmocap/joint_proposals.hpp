@@ -80,6 +80,7 @@ private:
     std::vector<std::int32_t> neighbour_begin_;  // pixel i's are neighbours_[begin[i] .. begin[i + 1])
     std::vector<std::vector<Vote>> votes_;       // per joint
     std::vector<Vote> sample_;
+    std::vector<float> sample_x_, sample_y_, sample_z_, sample_weight_;  // sample_ as arrays
 };
 
 }  // namespace mutualmocap

@@ -7,6 +7,7 @@
 #include <stdexcept>
 #include <vector>
 
+#include "mutualmocap/exp_negative.hpp"
 #include "mutualmocap/joint_proposals.hpp"
 #include "mutualmocap/person_segmentation.hpp"
 
@@ -200,6 +201,29 @@ TEST(JointProposals, FindTheCentresOfTwoToyParts) {
     }
     EXPECT_EQ(classified, 15 * 40);
     EXPECT_GE(right, classified * 95 / 100);
+}
+
+TEST(JointProposals, TheMeanShiftKernelsExpIsExp) {
+    // within 1.5e-6 relative where a vote weighs (r <= 16, beyond which e^-r < 1e-7), and 4e-6 up
+    // to 80: what is left is the rounding of r log2(e) in floats
+    EXPECT_EQ(mutualmocap::exp_negative(0.0f), 1.0f);
+    float previous = 2.0f, worst_near = 0.0f, worst = 0.0f;
+    for (int i = 0; i <= 800000; ++i) {
+        const float r = static_cast<float>(i) * 1e-4f;
+        const float e = mutualmocap::exp_negative(r);
+        const double exact = std::exp(-static_cast<double>(r));
+        const float error = static_cast<float>(std::fabs(e - exact) / exact);
+        worst = std::max(worst, error);
+        if (r <= 16.0f) worst_near = std::max(worst_near, error);
+        EXPECT_LE(e, previous) << r;  // never rising
+        previous = e;
+    }
+    EXPECT_LT(worst_near, 1.5e-6f);
+    EXPECT_LT(worst, 4e-6f);
+    // out of its range: clamped, never garbage
+    EXPECT_EQ(mutualmocap::exp_negative(-1.0f), 1.0f);
+    EXPECT_EQ(mutualmocap::exp_negative(1e30f), mutualmocap::exp_negative(80.0f));
+    EXPECT_EQ(mutualmocap::exp_negative(std::nanf("")), 1.0f);
 }
 
 TEST(JointProposals, RejectBadConfiguration) {
