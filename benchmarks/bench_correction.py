@@ -46,6 +46,8 @@ import numpy as np  # noqa: E402  (after the thread setting, which numpy reads o
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
+from machine import cpu_model  # noqa: E402  (benchmarks/machine.py)
+
 RESOLUTIONS = ((320, 240), (640, 480))
 THRESHOLD_M = 0.10
 CAMERA_IN_WORLD = np.array([0.0, 1.6, 0.0])
@@ -228,14 +230,6 @@ def compare(depth_m: np.ndarray, reference_m: np.ndarray, tolerance_m: float = 1
 
 
 def machine_info(cv2: Any, mm: Any) -> dict[str, Any]:
-    model = platform.processor() or "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
     try:
         usable = len(os.sched_getaffinity(0))
     except AttributeError:
@@ -255,7 +249,7 @@ def machine_info(cv2: Any, mm: Any) -> dict[str, Any]:
     except OSError:
         load = None
     return {
-        "cpu_model": model,
+        "cpu_model": cpu_model(),
         "load_average_1_5_15_min_at_start": load,
         "logical_cores": os.cpu_count(),
         "usable_cores": usable,

@@ -36,6 +36,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 import mutualmocap as mm  # noqa: E402
+from machine import cpu_model  # noqa: E402  (benchmarks/machine.py)
 from mutualmocap.tracking import BodyTracker, PersonSegmenter  # noqa: E402
 from mutualmocap.tracking.evaluation import evaluate  # noqa: E402
 from mutualmocap.tracking.labelled_images import CameraRange  # noqa: E402
@@ -108,36 +109,42 @@ def by_facing(tracker, images, K) -> dict:
     return out
 
 
-def speed(images, K, frames: int, model) -> dict:
-    """Milliseconds per frame (median of 5 passes over the frames) of each stage, one thread."""
+def speed(images, K, frames: int, model, passes: int = 7) -> dict:
+    """Milliseconds per frame of each stage, one thread.
+
+    Each pass times segmentation, then segmentation + classification + joints
+    (``propose``), then all of ``track`` over the same frames, one after the other. A stage is
+    the median over passes of the difference between neighbouring timings within a pass: the
+    machine's speed drifts between passes, and differences of medians taken minutes apart
+    came out negative."""
     frames_full = [im.full_depth_m for im in images[:frames]]
     tracker = BodyTracker(model)
     segmenter = PersonSegmenter(K)
-
-    def timed(run) -> float:
-        runs = []
-        for _ in range(5):
-            start = time.perf_counter()
-            for k, depth in enumerate(frames_full):
-                run(k, depth)
-            runs.append((time.perf_counter() - start) / len(frames_full) * 1e3)
-        return float(np.median(runs))
-
     clock = [0]
 
-    def track(k, depth):
+    def track(depth):
         clock[0] += 16_666_667
         tracker.track(depth, K, clock[0])
 
-    segmentation = timed(lambda k, d: segmenter.segment(d))
-    proposals = timed(lambda k, d: tracker.propose(d, K))
-    whole = timed(track)
+    def ms_per_frame(run) -> float:
+        start = time.perf_counter()
+        for depth in frames_full:
+            run(depth)
+        return (time.perf_counter() - start) / len(frames_full) * 1e3
+
+    stages = (segmenter.segment, lambda d: tracker.propose(d, K), track)
+    for run in stages:  # warm-up
+        ms_per_frame(run)
+    timings = np.array([[ms_per_frame(run) for run in stages] for _ in range(passes)])
+    segmentation = float(np.median(timings[:, 0]))
+    whole = float(np.median(timings[:, 2]))
     people = float(np.mean([len(tracker.propose(d, K)[1]) for d in frames_full]))
     return {
+        "cpu_model": cpu_model(),
         "frames": len(frames_full), "people_per_frame": round(people, 2), "threads": 1,
         "segmentation_ms": round(segmentation, 3),
-        "classification_and_joints_ms": round(proposals - segmentation, 3),
-        "skeleton_ms": round(whole - proposals, 3),
+        "classification_and_joints_ms": round(float(np.median(timings[:, 1] - timings[:, 0])), 3),
+        "skeleton_ms": round(float(np.median(timings[:, 2] - timings[:, 1])), 3),
         "track_ms": round(whole, 3), "track_fps": round(1e3 / whole, 1),
         "reference": "Kinect (Shotton et al. 2011): about 200 frames/s on the Xbox 360 GPU",
     }
