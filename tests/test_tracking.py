@@ -89,6 +89,18 @@ def test_bad_depth_input_is_named(depth, error, match):
         PersonSegmenter(K).segment(depth)
 
 
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf, -1e-6])
+@pytest.mark.parametrize("where", [(0, 0), (120, 160), (239, 319)])
+def test_one_bad_depth_among_good_ones_is_named(bad, where):
+    # a single NaN, infinity or negative value anywhere, for the segmenter and the tracker alike
+    depth = np.full((240, 320), 2.0, np.float32)
+    depth[where] = bad
+    with pytest.raises(ValueError, match="depth_m: expected finite depths"):
+        PersonSegmenter(K).segment(depth)
+    with pytest.raises(ValueError, match="depth_m: expected finite depths"):
+        BodyTracker(toy_model()).track(depth, K, 1)
+
+
 def test_fuzzed_depth_never_crashes():
     rng = np.random.default_rng(5)
     segmenter = PersonSegmenter(K)

@@ -18,6 +18,7 @@ corrector's output) so that the camera is level, as the forest was trained.
 from __future__ import annotations
 
 import abc
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -80,16 +81,22 @@ _HEAD = JOINT_INDEX["head"]
 _SHOULDERS = [JOINT_INDEX["left_shoulder"], JOINT_INDEX["right_shoulder"]]
 
 
+def _finite(*rows: list[float]) -> bool:
+    return all(math.isfinite(v) for row in rows for v in row)
+
+
 def facing_cosine(joints: np.ndarray) -> float | None:
     """How much a person faces the camera, from their shoulders in a level image: the cosine of
     the angle between their facing and the direction to the camera (1: facing it; -1: the back
     to it), or None when a shoulder is missing or the two are less than 5 cm apart across."""
-    if not np.isfinite(joints[_SHOULDERS]).all():
+    # Plain floats: numpy's per-call cost on 15 joints was most of the tracker's Python time.
+    left, right = joints[_SHOULDERS[0]].tolist(), joints[_SHOULDERS[1]].tolist()
+    if not _finite(left, right):
         return None
-    across = joints[_SHOULDERS[0]] - joints[_SHOULDERS[1]]  # right to left shoulder
-    length = float(np.hypot(across[0], across[2]))
+    across_x, across_z = left[0] - right[0], left[2] - right[2]  # right to left shoulder
+    length = math.hypot(across_x, across_z)
     # facing the camera, the left shoulder is on the image's right (+x)
-    return float(across[0] / length) if length >= 0.05 else None
+    return across_x / length if length >= 0.05 else None
 
 
 def _push_head_by_facing(joints: np.ndarray, push_per_facing_m: float) -> None:
@@ -100,24 +107,28 @@ def _push_head_by_facing(joints: np.ndarray, push_per_facing_m: float) -> None:
     ``push_per_facing_m`` × :func:`facing_cosine` along its ray, learned at training time
     (``training.learn_head_facing``). In place; nothing without both shoulders."""
     cosine = facing_cosine(joints)
-    if cosine is None or push_per_facing_m == 0.0 or not np.isfinite(joints[_HEAD]).all():
+    head = joints[_HEAD].tolist()
+    if cosine is None or push_per_facing_m == 0.0 or not _finite(head):
         return
-    ray = joints[_HEAD] / np.linalg.norm(joints[_HEAD])
-    joints[_HEAD] += push_per_facing_m * cosine * ray
+    norm = math.sqrt(head[0] * head[0] + head[1] * head[1] + head[2] * head[2])
+    push = push_per_facing_m * cosine
+    joints[_HEAD] = [v + push * (v / norm) for v in head]
 
 
 #: How far a bone's length may stray from its typical ratio to the trunk, as a share of it,
 #: before its far joint's confidence falls by 1/e (docs/body-tracker.md).
 BONE_RATIO_WIDTH = 0.8
 _LIMB_BONES = np.array([k for k, (a, b) in enumerate(BONES) if b not in ("head", "neck", "torso")])
+_LIMB_PARENT, _LIMB_CHILD = _BONE_INDEX[_LIMB_BONES, 0], _BONE_INDEX[_LIMB_BONES, 1]
 
 
 def trunk_length(joints: np.ndarray) -> float | None:
     """The neck to the middle of the hips, metres (None when one of them is missing)."""
-    parts = [_NECK] + _HIPS
-    if not np.isfinite(joints[parts]).all():
+    neck, hip_l, hip_r = joints[_NECK].tolist(), joints[_HIPS[0]].tolist(), joints[_HIPS[1]].tolist()
+    if not _finite(neck, hip_l, hip_r):
         return None
-    return float(np.linalg.norm(joints[_NECK] - joints[_HIPS].mean(axis=0)))
+    d = [n - (a + b) / 2 for n, a, b in zip(neck, hip_l, hip_r)]
+    return math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
 
 
 def _weigh_by_bone_lengths(joints: np.ndarray, confidence: np.ndarray, bone_ratios) -> None:
@@ -132,12 +143,12 @@ def _weigh_by_bone_lengths(joints: np.ndarray, confidence: np.ndarray, bone_rati
     trunk = trunk_length(joints)
     if trunk is None or trunk < 0.1:
         return
-    bones = _BONE_INDEX[_LIMB_BONES]
     typical = np.asarray(bone_ratios, np.float64)[_LIMB_BONES]  # an array already, from BodyTracker
-    with np.errstate(invalid="ignore"):  # a missing joint's NaN gives NaN: no factor
-        ratio = np.linalg.norm(joints[bones[:, 1]] - joints[bones[:, 0]], axis=1) / trunk
-        factor = np.exp(-((ratio - typical) / (BONE_RATIO_WIDTH * typical)) ** 2)
-    confidence[bones[:, 1]] *= np.where(np.isfinite(factor), factor, 1.0)
+    d = joints[_LIMB_CHILD] - joints[_LIMB_PARENT]
+    ratio = np.sqrt((d * d).sum(axis=1)) / trunk  # NaN for a missing joint: no factor
+    factor = np.exp(-(((ratio - typical) / (BONE_RATIO_WIDTH * typical)) ** 2))
+    factor[np.isnan(factor)] = 1.0
+    confidence[_LIMB_CHILD] *= factor
 
 
 def _derive_torso(joints: np.ndarray, confidence: np.ndarray) -> None:
@@ -147,12 +158,12 @@ def _derive_torso(joints: np.ndarray, confidence: np.ndarray) -> None:
     the middle of the hips is right even when the forest swaps left and right. On held-out
     images this took the torso from AP 0.64 and 84 mm to 0.80 and 55 mm (docs/model-card.md).
     In place; the confidence is the torso's own, or the weakest of the three when it had none."""
-    parts = [_NECK] + _HIPS
-    if not np.isfinite(joints[parts]).all():
+    neck, hip_l, hip_r = joints[_NECK].tolist(), joints[_HIPS[0]].tolist(), joints[_HIPS[1]].tolist()
+    if not _finite(neck, hip_l, hip_r):
         return
-    joints[_TORSO] = 0.5 * (joints[_NECK] + joints[_HIPS].mean(axis=0))
+    joints[_TORSO] = [0.5 * (n + (a + b) / 2) for n, a, b in zip(neck, hip_l, hip_r)]
     if not confidence[_TORSO] > 0:
-        confidence[_TORSO] = confidence[parts].min()
+        confidence[_TORSO] = min(confidence[_NECK], confidence[_HIPS[0]], confidence[_HIPS[1]])
 
 
 @dataclass
@@ -258,7 +269,7 @@ class BodyTracker(Tracker):
             raise TypeError(f"intrinsics: expected mutualmocap.Intrinsics, got {type(intrinsics).__name__}")
         depth_m = check_depth_image(depth_m, intrinsics)
         segmenter, proposer = self._stages_for(intrinsics)
-        labels, segments = segmenter.segment(depth_m)
+        labels, segments = segmenter.segment_checked(depth_m)
         found = []
         for s in segments:
             joints = np.empty((len(JOINTS), 3), np.float32)
@@ -288,8 +299,12 @@ class BodyTracker(Tracker):
         people = []
         taken: set[int] = set()
         # Greedy nearest-centroid association, closest pairs first.
-        pairs = sorted((float(np.linalg.norm(np.asarray(s.centroid) - t.centroid)), i, k)
-                       for i, (s, _, _) in enumerate(found) for k, t in enumerate(self._tracks))
+        pairs = []
+        if found and self._tracks:
+            here = np.array([s.centroid for s, _, _ in found], np.float64)
+            there = np.array([t.centroid for t in self._tracks], np.float64)
+            distance = np.sqrt(((here[:, None, :] - there[None, :, :]) ** 2).sum(axis=2)).tolist()
+            pairs = sorted((distance[i][k], i, k) for i in range(len(found)) for k in range(len(self._tracks)))
         match: dict[int, _Track] = {}
         for distance, i, k in pairs:
             if distance > self.max_match_m or i in match or k in taken:
@@ -332,11 +347,12 @@ class BodyTracker(Tracker):
         # Unsupported joints: the track's last estimate, else the parent joint, else the centroid.
         held = np.isfinite(track.joints).all(axis=1)
         out[~supported & held] = track.joints[~supported & held]
-        for name in _ROOT_FIRST:
-            j = JOINT_INDEX[name]
-            if not np.isfinite(out[j]).all():
-                parent = _PARENT.get(j)
-                out[j] = out[parent] if parent is not None and np.isfinite(out[parent]).all() else segment.centroid
+        if not np.isfinite(out).all():  # (most frames hold every joint by now)
+            for name in _ROOT_FIRST:
+                j = JOINT_INDEX[name]
+                if not np.isfinite(out[j]).all():
+                    parent = _PARENT.get(j)
+                    out[j] = out[parent] if parent is not None and np.isfinite(out[parent]).all() else segment.centroid
         if self.smoothing:
             out = track.filter(out, timestamp_ns * 1e-9)
         track.joints = out

@@ -40,7 +40,8 @@ def check_depth_image(depth_m, intrinsics: Intrinsics, name: str = "depth_m") ->
         raise ValueError(f"{name}: expected shape {intrinsics.shape} (height, width) to match the intrinsics, "
                          f"got {depth_m.shape}")
     depth_m = np.ascontiguousarray(depth_m)
-    if not np.isfinite(depth_m).all() or (depth_m < 0).any():
+    # min and max carry a NaN through, so these two passes also catch NaN (and +-inf)
+    if not (depth_m.min() >= 0.0 and depth_m.max() < np.inf):
         raise ValueError(f"{name}: expected finite depths >= 0 metres (0 = no measurement), "
                          "found NaN, infinite or negative values")
     return depth_m
@@ -69,7 +70,11 @@ class PersonSegmenter:
         """(labels, people): labels (H, W) uint8, each person's pixels its id (0 elsewhere; a
         new array each call), and the people, left to right. Sets ``floor_y_m`` (camera y of
         the floor, metres below the camera; None when no floor was seen)."""
-        depth_m = check_depth_image(depth_m, self.intrinsics)
+        return self.segment_checked(check_depth_image(depth_m, self.intrinsics))
+
+    def segment_checked(self, depth_m: np.ndarray) -> tuple[np.ndarray, list[PersonSegment]]:
+        """:meth:`segment` of an image that :func:`check_depth_image` has already passed
+        (the tracker checks its input once for both stages)."""
         found, floor_y, count = self._core.segment(depth_m, self._labels, self._rows)
         self.floor_y_m = float(floor_y) if found else None
         people = []
