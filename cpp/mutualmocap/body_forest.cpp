@@ -9,6 +9,11 @@
 
 #include "mutualmocap/thread_pool.hpp"
 
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+#define MUTUALMOCAP_AVX2_WALK 1
+#endif
+
 namespace mutualmocap {
 
 namespace {
@@ -387,6 +392,91 @@ BodyPartForest BodyPartForest::train(const std::vector<LabelledImage>& images, i
     return forest;
 }
 
+#if defined(MUTUALMOCAP_AVX2_WALK)
+namespace {
+
+// probe() without a mask, on 8 lanes: the depth where the probe lands inside the image on a
+// pixel with depth > 0, the background constant elsewhere (off the image, or a lane not live).
+// The same float operations in the same order as probe(), so the same values.
+__attribute__((target("avx2"))) inline __m256 probe8(const float* depth, __m256 px, __m256 py, __m256 width,
+                                                       __m256 height, __m256i row, __m256 live) {
+    const __m256 zero = _mm256_setzero_ps();
+    const __m256 rx = _mm256_add_ps(px, _mm256_set1_ps(0.5f));
+    const __m256 ry = _mm256_add_ps(py, _mm256_set1_ps(0.5f));
+    __m256 inside = _mm256_and_ps(_mm256_cmp_ps(rx, zero, _CMP_GE_OQ), _mm256_cmp_ps(ry, zero, _CMP_GE_OQ));
+    inside = _mm256_and_ps(inside, _mm256_and_ps(_mm256_cmp_ps(rx, width, _CMP_LT_OQ),
+                                                 _mm256_cmp_ps(ry, height, _CMP_LT_OQ)));
+    inside = _mm256_and_ps(inside, live);
+    // Lanes outside convert to garbage, but the masked gather reads nothing for them.
+    const __m256i index = _mm256_add_epi32(_mm256_mullo_epi32(_mm256_cvttps_epi32(ry), row), _mm256_cvttps_epi32(rx));
+    const __m256 d = _mm256_mask_i32gather_ps(zero, depth, index, inside, 4);
+    const __m256 on_body = _mm256_and_ps(inside, _mm256_cmp_ps(d, zero, _CMP_GT_OQ));
+    return _mm256_blendv_ps(_mm256_set1_ps(kForestBackgroundM), d, on_body);
+}
+
+// One tree for up to 16 pixels, 8 lanes at a time in two interleaved groups (so that one
+// group's node fetches overlap the other's): the leaf node each pixel reaches, into `at`. The
+// path of every pixel is the one classify_pixel takes: the same features, compared the same way.
+__attribute__((target("avx2"))) void walk_tree_avx2(const BodyPartForest::Node* nodes, const float* depth, int w,
+                                                      int h, std::int32_t root, const int* xs, const int* ys,
+                                                      const float* inverse, int n, std::int32_t* at) {
+    static_assert(sizeof(BodyPartForest::Node) == 32, "a node is 8 words: u0 u1 v0 v1 threshold left right pad");
+    const float* words = reinterpret_cast<const float*>(nodes);
+    const int* ints = reinterpret_cast<const int*>(nodes);
+    const __m256 width = _mm256_set1_ps(static_cast<float>(w)), height = _mm256_set1_ps(static_cast<float>(h));
+    const __m256i row = _mm256_set1_epi32(w);
+    const __m256i lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    __m256i node[2], live[2];
+    __m256 x[2], y[2], inv[2];
+    for (int g = 0; g < 2; ++g) {
+        node[g] = _mm256_set1_epi32(root);
+        live[g] = _mm256_cmpgt_epi32(_mm256_set1_epi32(n - 8 * g), lanes);
+        x[g] = _mm256_cvtepi32_ps(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(xs + 8 * g)));
+        y[g] = _mm256_cvtepi32_ps(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(ys + 8 * g)));
+        inv[g] = _mm256_loadu_ps(inverse + 8 * g);
+    }
+    for (bool moving = true; moving;) {
+        moving = false;
+        for (int g = 0; g < 2; ++g) {
+            if (_mm256_testz_si256(live[g], live[g])) continue;
+            const __m256i word = _mm256_slli_epi32(node[g], 3);
+            const __m256i left = _mm256_mask_i32gather_epi32(_mm256_setzero_si256(), ints + 5, word, live[g], 4);
+            live[g] = _mm256_andnot_si256(_mm256_cmpgt_epi32(_mm256_setzero_si256(), left), live[g]);  // a leaf stops
+            if (_mm256_testz_si256(live[g], live[g])) continue;
+            moving = true;
+            const __m256 on = _mm256_castsi256_ps(live[g]);
+            const __m256 zero = _mm256_setzero_ps();
+            const __m256 u0 = _mm256_mask_i32gather_ps(zero, words + 0, word, on, 4);
+            const __m256 u1 = _mm256_mask_i32gather_ps(zero, words + 1, word, on, 4);
+            const __m256 v0 = _mm256_mask_i32gather_ps(zero, words + 2, word, on, 4);
+            const __m256 v1 = _mm256_mask_i32gather_ps(zero, words + 3, word, on, 4);
+            const __m256 threshold = _mm256_mask_i32gather_ps(zero, words + 4, word, on, 4);
+            const __m256i right = _mm256_mask_i32gather_epi32(_mm256_setzero_si256(), ints + 6, word, live[g], 4);
+            const __m256 du = probe8(depth, _mm256_add_ps(x[g], _mm256_mul_ps(u0, inv[g])),
+                                     _mm256_add_ps(y[g], _mm256_mul_ps(u1, inv[g])), width, height, row, on);
+            const __m256 dv = probe8(depth, _mm256_add_ps(x[g], _mm256_mul_ps(v0, inv[g])),
+                                     _mm256_add_ps(y[g], _mm256_mul_ps(v1, inv[g])), width, height, row, on);
+            const __m256 go_left = _mm256_cmp_ps(_mm256_sub_ps(du, dv), threshold, _CMP_LT_OQ);
+            const __m256i next = _mm256_castps_si256(
+                _mm256_blendv_ps(_mm256_castsi256_ps(right), _mm256_castsi256_ps(left), go_left));
+            node[g] = _mm256_castps_si256(
+                _mm256_blendv_ps(_mm256_castsi256_ps(node[g]), _mm256_castsi256_ps(next), on));
+        }
+    }
+    alignas(32) std::int32_t out[16];
+    _mm256_store_si256(reinterpret_cast<__m256i*>(out), node[0]);
+    _mm256_store_si256(reinterpret_cast<__m256i*>(out + 8), node[1]);
+    std::copy(out, out + n, at);
+}
+
+bool cpu_has_avx2() {
+    static const bool has = __builtin_cpu_supports("avx2");
+    return has;
+}
+
+}  // namespace
+#endif
+
 void BodyPartForest::classify_pixel(const float* depth, const std::uint8_t* mask, int width, int height, int x,
                                     int y, float* probabilities) const {
     const float share = 1.0f / static_cast<float>(roots_.size());
@@ -410,10 +500,19 @@ void BodyPartForest::classify_pixels(const float* depth, const std::uint8_t* mas
     constexpr int kBatch = 16;
     const float share = 1.0f / static_cast<float>(roots_.size());
     std::fill(probabilities, probabilities + static_cast<std::size_t>(count) * classes_, 0.0f);
+    // The vector walk (AVX2, 16 pixels in two groups of 8 lanes) where the CPU has it, for
+    // unmasked images with indices that fit its 32-bit lanes; else the scalar walk, 16 pixels
+    // interleaved with each next node prefetched. Both take classify_pixel's paths exactly.
+#if defined(MUTUALMOCAP_AVX2_WALK)
+    const bool vector_walk = mask == nullptr && cpu_has_avx2() && nodes_.size() < (std::size_t{1} << 27) &&
+                             static_cast<std::int64_t>(width) * height < (std::int64_t{1} << 31);
+#else
+    const bool vector_walk = false;
+#endif
     for (int begin = 0; begin < count; begin += kBatch) {
         const int n = std::min(kBatch, count - begin);
-        int xs[kBatch], ys[kBatch];
-        float inverse[kBatch];
+        int xs[kBatch] = {}, ys[kBatch] = {};
+        float inverse[kBatch] = {};
         for (int i = 0; i < n; ++i) {
             const std::int32_t p = pixels[begin + i];
             xs[i] = p % width;
@@ -422,18 +521,24 @@ void BodyPartForest::classify_pixels(const float* depth, const std::uint8_t* mas
         }
         for (const std::int32_t root : roots_) {  // tree by tree, as classify_pixel sums them
             std::int32_t at[kBatch];
-            for (int i = 0; i < n; ++i) at[i] = root;
-            for (bool moving = true; moving;) {
-                moving = false;
-                for (int i = 0; i < n; ++i) {
-                    const Node& node = nodes_[static_cast<std::size_t>(at[i])];
-                    if (node.left < 0) continue;
-                    at[i] = feature_scaled(depth, mask, width, height, xs[i], ys[i], inverse[i], node.u, node.v) <
-                                    node.threshold
-                                ? node.left
-                                : node.right;
-                    __builtin_prefetch(&nodes_[static_cast<std::size_t>(at[i])]);
-                    moving = true;
+            if (vector_walk) {
+#if defined(MUTUALMOCAP_AVX2_WALK)
+                walk_tree_avx2(nodes_.data(), depth, width, height, root, xs, ys, inverse, n, at);
+#endif
+            } else {
+                for (int i = 0; i < n; ++i) at[i] = root;
+                for (bool moving = true; moving;) {
+                    moving = false;
+                    for (int i = 0; i < n; ++i) {
+                        const Node& node = nodes_[static_cast<std::size_t>(at[i])];
+                        if (node.left < 0) continue;
+                        at[i] = feature_scaled(depth, mask, width, height, xs[i], ys[i], inverse[i], node.u,
+                                               node.v) < node.threshold
+                                    ? node.left
+                                    : node.right;
+                        __builtin_prefetch(&nodes_[static_cast<std::size_t>(at[i])]);
+                        moving = true;
+                    }
                 }
             }
             // All the batch's leaves are fetched at once before any is read (else each one's

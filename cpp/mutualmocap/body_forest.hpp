@@ -62,9 +62,11 @@ public:
     void classify_pixel(const float* depth, const std::uint8_t* mask, int width, int height, int x, int y,
                         float* probabilities) const;
     // The same for `count` body pixels (pixels[i] = y * width + x, each with depth > 0), into
-    // probabilities[i * classes + c]. The trees are walked for a batch of pixels at once, the
-    // next node of each prefetched, so that the memory latency of a deep tree overlaps (a
-    // model of 16 MB does not fit the caches); the sums are those of classify_pixel, bit for bit.
+    // probabilities[i * classes + c]. The trees are walked for a batch of 16 pixels at once, so
+    // that the memory latency of a deep tree overlaps (the model does not fit the caches): on
+    // AVX2 CPUs without a mask, 8 pixels per vector with gathers and no branch on the data; else
+    // one pixel after another with each next node prefetched. The sums are those of
+    // classify_pixel, bit for bit.
     void classify_pixels(const float* depth, const std::uint8_t* mask, int width, int height,
                          const std::int32_t* pixels, int count, float* probabilities) const;
 

@@ -156,6 +156,48 @@ TEST(BodyForest, BatchedClassificationEqualsPixelByPixel) {
     }
 }
 
+TEST(BodyForest, BatchedClassificationEqualsPixelByPixelForEveryBatchSizeAndWithAMask) {
+    // Batches of 1 to 33 pixels (partial groups of vector lanes included), and a mask: the
+    // vector walk (AVX2 CPUs, no mask) and the scalar walk (with a mask) both take
+    // classify_pixel's paths. Probes reach off the image and off the body.
+    std::vector<Toy> toys;
+    for (int k = 0; k < 3; ++k) toys.emplace_back(1.6f + 0.4f * k, 6 + 9 * k, 5 + 3 * k);
+    std::vector<LabelledImage> images;
+    for (const Toy& t : toys) images.push_back(t.image());
+    ForestParams params;
+    params.trees = 2;
+    params.max_depth = 12;
+    params.candidate_features = 25;
+    params.max_offset_px_m = 60.0f;
+    const BodyPartForest forest = BodyPartForest::train(images, 3, 300, params);
+    const Toy test(2.0f, 11, 7);
+    std::vector<std::int32_t> body;
+    std::vector<std::uint8_t> mask(test.depth.size(), 0);
+    for (int p = 0; p < test.w * test.h; ++p) {
+        if (test.depth[p] > 0.0f) body.push_back(p);
+        mask[static_cast<std::size_t>(p)] = (p / test.w) % 3 != 0 && test.depth[p] > 0.0f;  // a mask with gaps
+    }
+    ASSERT_GE(body.size(), 33u);
+    const std::uint8_t* masks[2] = {nullptr, mask.data()};
+    for (const std::uint8_t* m : masks) {
+        for (int count = 1; count <= 33; ++count) {
+            const std::size_t first = static_cast<std::size_t>(count * 7) % (body.size() - 33);
+            const std::vector<std::int32_t> pixels(body.begin() + first, body.begin() + first + count);
+            std::vector<float> batched(pixels.size() * 3);
+            forest.classify_pixels(test.depth.data(), m, test.w, test.h, pixels.data(), count, batched.data());
+            for (std::size_t i = 0; i < pixels.size(); ++i) {
+                float one[3];
+                forest.classify_pixel(test.depth.data(), m, test.w, test.h, pixels[i] % test.w, pixels[i] / test.w,
+                                      one);
+                for (int c = 0; c < 3; ++c) {
+                    ASSERT_EQ(one[c], batched[3 * i + c]) << "count " << count << ", pixel " << pixels[i]
+                                                          << (m ? ", masked" : "");
+                }
+            }
+        }
+    }
+}
+
 TEST(BodyForest, AbsurdDepthsSendProbesOffTheImageWithoutOverflow) {
     // A depth of 1e-30 m scales the offsets by 1e30 (far off the image, beyond int range);
     // 1e30 m shrinks them to nothing. Both must classify (probabilities summing to 1), and the
