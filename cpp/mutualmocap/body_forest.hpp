@@ -64,8 +64,8 @@ public:
     // The same for `count` body pixels (pixels[i] = y * width + x, each with depth > 0), into
     // probabilities[i * classes + c]. The trees are walked for a batch of 16 pixels at once, so
     // that the memory latency of a deep tree overlaps (the model does not fit the caches): on
-    // AVX2 CPUs without a mask, 8 pixels per vector with gathers and no branch on the data; else
-    // one pixel after another with each next node prefetched. The sums are those of
+    // AVX2 CPUs without a mask, 8 pixels per vector with gathers, each child chosen by a blend;
+    // else one pixel after another with each next node prefetched. The sums are those of
     // classify_pixel, bit for bit.
     void classify_pixels(const float* depth, const std::uint8_t* mask, int width, int height,
                          const std::int32_t* pixels, int count, float* probabilities) const;

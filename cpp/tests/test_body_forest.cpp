@@ -177,7 +177,7 @@ TEST(BodyForest, BatchedClassificationEqualsPixelByPixelForEveryBatchSizeAndWith
         if (test.depth[p] > 0.0f) body.push_back(p);
         mask[static_cast<std::size_t>(p)] = (p / test.w) % 3 != 0 && test.depth[p] > 0.0f;  // a mask with gaps
     }
-    ASSERT_GE(body.size(), 33u);
+    ASSERT_GT(body.size(), 33u);
     const std::uint8_t* masks[2] = {nullptr, mask.data()};
     for (const std::uint8_t* m : masks) {
         for (int count = 1; count <= 33; ++count) {

@@ -94,7 +94,7 @@ def facing_cosine(joints: np.ndarray) -> float | None:
     if not _finite(left, right):
         return None
     across_x, across_z = left[0] - right[0], left[2] - right[2]  # right to left shoulder
-    length = math.hypot(across_x, across_z)
+    length = float(np.hypot(across_x, across_z))  # (not math.hypot: it rounds differently)
     # facing the camera, the left shoulder is on the image's right (+x)
     return across_x / length if length >= 0.05 else None
 
@@ -110,7 +110,9 @@ def _push_head_by_facing(joints: np.ndarray, push_per_facing_m: float) -> None:
     head = joints[_HEAD].tolist()
     if cosine is None or push_per_facing_m == 0.0 or not _finite(head):
         return
-    norm = math.sqrt(head[0] * head[0] + head[1] * head[1] + head[2] * head[2])
+    norm = float(np.linalg.norm(joints[_HEAD]))
+    if not norm > 0.0:  # a head at the camera's centre has no ray
+        return
     push = push_per_facing_m * cosine
     joints[_HEAD] = [v + push * (v / norm) for v in head]
 
@@ -163,7 +165,7 @@ def _derive_torso(joints: np.ndarray, confidence: np.ndarray) -> None:
         return
     joints[_TORSO] = [0.5 * (n + (a + b) / 2) for n, a, b in zip(neck, hip_l, hip_r)]
     if not confidence[_TORSO] > 0:
-        confidence[_TORSO] = min(confidence[_NECK], confidence[_HIPS[0]], confidence[_HIPS[1]])
+        confidence[_TORSO] = confidence[[_NECK] + _HIPS].min()
 
 
 @dataclass
@@ -269,7 +271,7 @@ class BodyTracker(Tracker):
             raise TypeError(f"intrinsics: expected mutualmocap.Intrinsics, got {type(intrinsics).__name__}")
         depth_m = check_depth_image(depth_m, intrinsics)
         segmenter, proposer = self._stages_for(intrinsics)
-        labels, segments = segmenter.segment_checked(depth_m)
+        labels, segments = segmenter._segment_checked(depth_m)
         found = []
         for s in segments:
             joints = np.empty((len(JOINTS), 3), np.float32)

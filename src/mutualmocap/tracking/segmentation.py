@@ -70,9 +70,9 @@ class PersonSegmenter:
         """(labels, people): labels (H, W) uint8, each person's pixels its id (0 elsewhere; a
         new array each call), and the people, left to right. Sets ``floor_y_m`` (camera y of
         the floor, metres below the camera; None when no floor was seen)."""
-        return self.segment_checked(check_depth_image(depth_m, self.intrinsics))
+        return self._segment_checked(check_depth_image(depth_m, self.intrinsics))
 
-    def segment_checked(self, depth_m: np.ndarray) -> tuple[np.ndarray, list[PersonSegment]]:
+    def _segment_checked(self, depth_m: np.ndarray) -> tuple[np.ndarray, list[PersonSegment]]:
         """:meth:`segment` of an image that :func:`check_depth_image` has already passed
         (the tracker checks its input once for both stages)."""
         found, floor_y, count = self._core.segment(depth_m, self._labels, self._rows)
