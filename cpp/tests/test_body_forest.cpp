@@ -130,17 +130,28 @@ TEST(BodyForest, TrainingIsDeterministicWhateverTheThreads) {
     EXPECT_EQ(one, three);
 }
 
-TEST(BodyForest, BatchedClassificationEqualsPixelByPixel) {
+namespace {
+
+// A 3-class forest trained on `count` toys, the k-th at depth z0 + k dz with its corner at
+// (x0 + k x_step, y0 + k y_step), 300 pixels per image.
+BodyPartForest forest_of_toys(int count, float z0, float dz, int x0, int x_step, int y0, int y_step, int trees,
+                              int max_depth, int candidate_features, float max_offset_px_m) {
     std::vector<Toy> toys;
-    for (int k = 0; k < 4; ++k) toys.emplace_back(1.5f + 0.3f * k, 5 + 8 * k, 4 + 2 * k);
+    for (int k = 0; k < count; ++k) toys.emplace_back(z0 + dz * k, x0 + x_step * k, y0 + y_step * k);
     std::vector<LabelledImage> images;
     for (const Toy& t : toys) images.push_back(t.image());
     ForestParams params;
-    params.trees = 3;
-    params.max_depth = 10;
-    params.candidate_features = 30;
-    params.max_offset_px_m = 40.0f;
-    const BodyPartForest forest = BodyPartForest::train(images, 3, 300, params);
+    params.trees = trees;
+    params.max_depth = max_depth;
+    params.candidate_features = candidate_features;
+    params.max_offset_px_m = max_offset_px_m;
+    return BodyPartForest::train(images, 3, 300, params);
+}
+
+}  // namespace
+
+TEST(BodyForest, BatchedClassificationEqualsPixelByPixel) {
+    const BodyPartForest forest = forest_of_toys(4, 1.5f, 0.3f, 5, 8, 4, 2, 3, 10, 30, 40.0f);
     const Toy test(2.2f, 17, 9);
     std::vector<std::int32_t> pixels;
     for (int p = 0; p < test.w * test.h; ++p) {
@@ -160,16 +171,7 @@ TEST(BodyForest, BatchedClassificationEqualsPixelByPixelForEveryBatchSizeAndWith
     // Batches of 1 to 33 pixels (partial groups of vector lanes included), and a mask: the
     // vector walk (AVX2 CPUs, no mask) and the scalar walk (with a mask) both take
     // classify_pixel's paths. Probes reach off the image and off the body.
-    std::vector<Toy> toys;
-    for (int k = 0; k < 3; ++k) toys.emplace_back(1.6f + 0.4f * k, 6 + 9 * k, 5 + 3 * k);
-    std::vector<LabelledImage> images;
-    for (const Toy& t : toys) images.push_back(t.image());
-    ForestParams params;
-    params.trees = 2;
-    params.max_depth = 12;
-    params.candidate_features = 25;
-    params.max_offset_px_m = 60.0f;
-    const BodyPartForest forest = BodyPartForest::train(images, 3, 300, params);
+    const BodyPartForest forest = forest_of_toys(3, 1.6f, 0.4f, 6, 9, 5, 3, 2, 12, 25, 60.0f);
     const Toy test(2.0f, 11, 7);
     std::vector<std::int32_t> body;
     std::vector<std::uint8_t> mask(test.depth.size(), 0);
