@@ -14,6 +14,7 @@
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
 #include <immintrin.h>
 #define MUTUALMOCAP_AVX512_SCATTER 1
+#define MUTUALMOCAP_AVX2_ROTATION 1
 #endif
 
 namespace mutualmocap {
@@ -306,17 +307,18 @@ MUTUALMOCAP_CLONES void block_span(const std::int32_t* __restrict ys,
     count_out = count;
 }
 
-// Points into a z-buffer, nearest wins: the scalar loop, branch-free (a point outside
-// [band_low, band_high), -1 included, "stores" into a scratch cell of its own).
+// Points into a z-buffer, nearest wins: the scalar loop. Points outside [band_low, band_high)
+// (-1: no pixel) come in long runs, as where a row has no depth, so the branch past them is
+// well predicted; a branch-free form that stored them into a scratch cell chained each such
+// point to the one before through that cell (1.25x slower on the paper experiment's frames).
 inline void scatter_points_scalar(const float* zs, const std::int32_t* targets, int begin, int end,
                                   std::int32_t band_low, std::int32_t band_high,
                                   float* point_depth) {
-    float scratch = kInfinity;
     for (int k = begin; k < end; ++k) {
         const float z = zs[k];
         const std::int32_t pixel = targets[k];
-        const bool in_band = pixel >= band_low && pixel < band_high;
-        float* cell = in_band ? point_depth + pixel : &scratch;
+        if (pixel < band_low || pixel >= band_high) continue;
+        float* cell = point_depth + pixel;
         *cell = z < *cell ? z : *cell;
     }
 }
@@ -705,6 +707,105 @@ MUTUALMOCAP_CLONES void rotation_row_kernel(const std::int32_t* __restrict flags
     }
 }
 
+#ifdef MUTUALMOCAP_AVX2_ROTATION
+// rotation_row_kernel by hand for AVX2 CPUs, 8 pixels at a time, with the same float operations
+// in the same order (bit-identical; std::min/max as min/max_ps with the operands swapped so that
+// ties and signed zeros go the same way). The compiler's AVX2 clone gathers all four values of
+// every pixel; this one gathers the quads' flags first and skips the rest for groups where no
+// triangle is drawn: behind a person most of the corrected image is empty (72 % of the paper
+// experiment's input pixels have no depth).
+__attribute__((target("avx2"))) void rotation_row_avx2(const std::int32_t* __restrict flags,
+                                                      const float* __restrict izs,
+                                                      const float* __restrict point_depth,
+                                                      float* __restrict depth_out, int y,
+                                                      int x_begin, int x_end,
+                                                      const RotationInputs in) {
+    const float yf = static_cast<float>(y);
+    const __m256 row_u = _mm256_set1_ps(in.g[1] * yf + in.g[2]);
+    const __m256 row_v = _mm256_set1_ps(in.g[4] * yf + in.g[5]);
+    const __m256 row_w = _mm256_set1_ps(in.g[7] * yf + in.g[8]);
+    const __m256 g0 = _mm256_set1_ps(in.g[0]), g3 = _mm256_set1_ps(in.g[3]);
+    const __m256 g6 = _mm256_set1_ps(in.g[6]);
+    const __m256 hz0 = _mm256_set1_ps(in.hz[0]), hz1 = _mm256_set1_ps(in.hz[1]);
+    const __m256 hz2 = _mm256_set1_ps(in.hz[2]);
+    const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f);
+    const __m256 infinity = _mm256_set1_ps(kInfinity);
+    const __m256 umax = _mm256_set1_ps(static_cast<float>(in.width - 1));
+    const __m256 vmax = _mm256_set1_ps(static_cast<float>(in.height - 1));
+    const __m256 w_limit = _mm256_set1_ps(1e30f);
+    const __m256 th = _mm256_set1_ps(in.threshold_m);
+    const __m256i last_i = _mm256_set1_epi32(in.width - 2);
+    const __m256i last_j = _mm256_set1_epi32(in.height - 2);
+    const __m256i width = _mm256_set1_epi32(in.width);
+    const __m256i bit = _mm256_set1_epi32(1);
+    const __m256i lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    int x = x_begin;
+    for (; x + 8 <= x_end; x += 8) {
+        const __m256 xf = _mm256_cvtepi32_ps(_mm256_add_epi32(_mm256_set1_epi32(x), lanes));
+        const __m256 point = _mm256_loadu_ps(point_depth + x);
+        const __m256 wh = _mm256_add_ps(_mm256_mul_ps(g6, xf), row_w);
+        const __m256 ahead = _mm256_cmp_ps(wh, zero, _CMP_GT_OQ);
+        const __m256 inv_w =
+            _mm256_min_ps(w_limit, _mm256_div_ps(one, _mm256_blendv_ps(one, wh, ahead)));
+        const __m256 su = _mm256_mul_ps(_mm256_add_ps(_mm256_mul_ps(g0, xf), row_u), inv_w);
+        const __m256 sv = _mm256_mul_ps(_mm256_add_ps(_mm256_mul_ps(g3, xf), row_v), inv_w);
+        const __m256 in_grid = _mm256_and_ps(
+            _mm256_and_ps(ahead, _mm256_and_ps(_mm256_cmp_ps(su, zero, _CMP_GE_OQ),
+                                               _mm256_cmp_ps(su, umax, _CMP_LE_OQ))),
+            _mm256_and_ps(_mm256_cmp_ps(sv, zero, _CMP_GE_OQ), _mm256_cmp_ps(sv, vmax, _CMP_LE_OQ)));
+        const __m256 cu = _mm256_min_ps(umax, _mm256_max_ps(zero, su));
+        const __m256 cv = _mm256_min_ps(vmax, _mm256_max_ps(zero, sv));
+        const __m256i i = _mm256_min_epi32(_mm256_cvttps_epi32(cu), last_i);
+        const __m256i j = _mm256_min_epi32(_mm256_cvttps_epi32(cv), last_j);
+        const __m256 fi = _mm256_cvtepi32_ps(i), fj = _mm256_cvtepi32_ps(j);
+        const __m256 fu = _mm256_sub_ps(cu, fi), fv = _mm256_sub_ps(cv, fj);
+        const __m256 t1 = _mm256_cmp_ps(fu, fv, _CMP_GE_OQ);
+        const __m256i a = _mm256_add_epi32(_mm256_mullo_epi32(j, width), i);
+        // bit t2 of the quad's flags: bit 0 (T1) where t1, bit 1 (T2) elsewhere
+        const __m256i quad = _mm256_i32gather_epi32(flags, a, 4);
+        const __m256i shift = _mm256_andnot_si256(_mm256_castps_si256(t1), bit);
+        const __m256i drawn_bit = _mm256_and_si256(_mm256_srlv_epi32(quad, shift), bit);
+        const __m256 drawn = _mm256_and_ps(
+            in_grid, _mm256_castsi256_ps(_mm256_cmpeq_epi32(drawn_bit, bit)));
+        __m256 triangle = infinity;
+        if (_mm256_movemask_ps(drawn) != 0) {
+            const __m256i d = _mm256_add_epi32(a, _mm256_add_epi32(width, bit));
+            const __m256i v = _mm256_blendv_epi8(_mm256_add_epi32(a, width),
+                                                 _mm256_add_epi32(a, bit), _mm256_castps_si256(t1));
+            const __m256 la = _mm256_sub_ps(one, _mm256_blendv_ps(fv, fu, t1));
+            const __m256 lv = _mm256_blendv_ps(_mm256_sub_ps(fv, fu), _mm256_sub_ps(fu, fv), t1);
+            const __m256 ld = _mm256_blendv_ps(fu, fv, t1);
+            const __m256 h2a = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(hz0, fi),
+                                                           _mm256_mul_ps(hz1, fj)), hz2);
+            const __m256 h2v = _mm256_add_ps(h2a, _mm256_blendv_ps(hz1, hz0, t1));
+            const __m256 h2d = _mm256_add_ps(_mm256_add_ps(h2a, hz0), hz1);
+            // Unmasked: a mask would make these gathers wait for the flags'. Every lane's
+            // vertices are on the grid (i, j clamped); the undrawn lanes' values are dropped.
+            const __m256 iza = _mm256_i32gather_ps(izs, a, 4);
+            const __m256 izv = _mm256_i32gather_ps(izs, v, 4);
+            const __m256 izd = _mm256_i32gather_ps(izs, d, 4);
+            const __m256 wa = _mm256_mul_ps(la, _mm256_mul_ps(iza, h2a));
+            const __m256 wv = _mm256_mul_ps(lv, _mm256_mul_ps(izv, h2v));
+            const __m256 wd = _mm256_mul_ps(ld, _mm256_mul_ps(izd, h2d));
+            const __m256 q = _mm256_add_ps(_mm256_add_ps(wa, wv), wd);
+            const __m256 h2s = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(hz0, cu),
+                                                           _mm256_mul_ps(hz1, cv)), hz2);
+            const __m256 z = _mm256_div_ps(
+                h2s, _mm256_blendv_ps(one, q, _mm256_cmp_ps(q, zero, _CMP_GT_OQ)));
+            triangle = _mm256_blendv_ps(infinity, z, drawn);
+        }
+        const __m256 point_wins = _mm256_cmp_ps(point, _mm256_sub_ps(triangle, th), _CMP_LT_OQ);
+        const __m256 merged = _mm256_blendv_ps(triangle, point, point_wins);
+        const __m256 none = _mm256_cmp_ps(merged, infinity, _CMP_EQ_OQ);
+        _mm256_storeu_ps(depth_out + x, _mm256_andnot_ps(none, merged));
+    }
+    if (x < x_end) rotation_row_kernel(flags, izs, point_depth, depth_out, y, x, x_end, in);
+}
+
+const bool kUseAvx2Rotation =
+    __builtin_cpu_supports("avx2") && !__builtin_cpu_supports("x86-64-v4");
+#endif
+
 // The output columns of row y whose input position can lie on the vertex grid (step 1 of the
 // rotation rule, solved for x in float64: each bound is a linear inequality in x), widened by
 // two pixels for the kernel's float32; no other column of the row has a triangle.
@@ -783,6 +884,14 @@ DepthCorrector::DepthCorrector(const Intrinsics& camera, const Intrinsics& base,
 }
 
 DepthCorrector::~DepthCorrector() = default;
+
+bool DepthCorrector::avx2_kernel_available() {
+#ifdef MUTUALMOCAP_AVX2_ROTATION
+    return kUseAvx2Rotation;
+#else
+    return false;
+#endif
+}
 
 int DepthCorrector::threads() const { return pool_->threads(); }
 
@@ -1080,7 +1189,15 @@ void DepthCorrector::draw_band_rotation(const Frame& f, const RotationMap& map, 
         float* row_out = f.depth_out + row_start;
         const float* row_points = point_depth + row_start;
         points_only(row_points, row_out, 0, x_begin);
+#ifdef MUTUALMOCAP_AVX2_ROTATION
+        if (kUseAvx2Rotation && avx2_kernel_enabled_) {
+            rotation_row_avx2(flags, izs, row_points, row_out, y, x_begin, x_end, in);
+        } else {
+            rotation_row_kernel(flags, izs, row_points, row_out, y, x_begin, x_end, in);
+        }
+#else
         rotation_row_kernel(flags, izs, row_points, row_out, y, x_begin, x_end, in);
+#endif
         points_only(row_points, row_out, x_end, base_width);
         if constexpr (kColour) {
             // The colour of what won each pixel: the triangle's perspective-correct mix, the

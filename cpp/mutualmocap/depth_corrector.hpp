@@ -77,6 +77,11 @@ public:
     // the rotation path: rasterised in the input image, exact for rays, faster
     // (docs/correction.md, "Pure rotations"). Tests and benchmarks turn it off to compare.
     void set_rotation_path(bool enabled) { rotation_path_enabled_ = enabled; }
+    // On AVX2 CPUs without AVX-512 the rotation path's pixel kernel is written by hand for
+    // AVX2 (bit-identical to the compiler's vectorised loop); tests turn it off to compare.
+    void set_avx2_kernel(bool enabled) { avx2_kernel_enabled_ = enabled; }
+    // Whether this CPU takes that kernel (when enabled).
+    static bool avx2_kernel_available();
     // Whether the last successful correct() took the rotation path.
     bool used_rotation_path() const { return used_rotation_path_; }
 
@@ -127,6 +132,7 @@ private:
     std::vector<std::int32_t> quad_flags_;
     bool rotation_path_enabled_ = true;
     bool used_rotation_path_ = false;
+    bool avx2_kernel_enabled_ = true;
     // Mesh mode: the points' own z-buffer (base image), merged with the triangles' at the end.
     std::vector<float> point_depth_;
     std::vector<std::uint8_t> point_colour_;

@@ -237,3 +237,61 @@ TEST(RotationPath, AHairOffTheIdentityAgreesWithTheIdentityCopy) {
         EXPECT_LE(differ, w + h) << "scene " << scene;
     }
 }
+
+// The rotation path's AVX2 pixel kernel against the compiler's vectorised loop: the same depth
+// and colour, bit for bit, on scenes with and without holes, odd widths (the kernel's tail),
+// absurd cameras and depths, and any thread count.
+TEST(RotationPath, TheAvx2KernelMatchesTheCompilersBitForBit) {
+    if (!DepthCorrector::avx2_kernel_available()) {
+        GTEST_SKIP() << "this CPU does not take the AVX2 kernel (no AVX2, or AVX-512)";
+    }
+    std::mt19937 rng(4242u);
+    std::uniform_real_distribution<double> u01(0.0, 1.0);
+    int rotation_cases = 0;
+    for (int i = 0; i < 400; ++i) {
+        const int w = std::uniform_int_distribution<int>(2, 90)(rng);
+        const int h = std::uniform_int_distribution<int>(2, 60)(rng);
+        const Intrinsics kin = random_camera(rng, w, h);
+        Intrinsics kout = kin;
+        if (u01(rng) < 0.3) {
+            kout = random_camera(rng, std::uniform_int_distribution<int>(1, 100)(rng),
+                                 std::uniform_int_distribution<int>(1, 70)(rng));
+        }
+        std::vector<float> depth = scene_depth(rng, w, h, u01(rng) < 0.5 ? 0.0 : 0.7 * u01(rng));
+        if (u01(rng) < 0.3) {  // a person in front of nothing: whole runs without depth
+            for (int v = 0; v < h; ++v) {
+                for (int u = 0; u < w; ++u) {
+                    if (std::abs(u - w / 2) > w / 5) depth[static_cast<std::size_t>(v) * w + u] = 0.0f;
+                }
+            }
+        }
+        if (u01(rng) < 0.2) {  // absurd depths
+            for (float& d : depth) {
+                const double pick = u01(rng);
+                if (pick < 0.1) d = 1e-40f;
+                else if (pick < 0.2) d = 3.0e38f;
+                else if (pick < 0.3) d = 1e-3f;
+            }
+        }
+        const Matrix4 pose = random_rotation(rng);
+        const double threshold = std::exp(std::uniform_real_distribution<double>(-6.0, 1.0)(rng));
+        const int threads = std::uniform_int_distribution<int>(1, 3)(rng);
+        const bool colour = u01(rng) < 0.3;
+        std::vector<std::uint8_t> rgb(depth.size() * 3);
+        for (auto& c : rgb) c = static_cast<std::uint8_t>(std::uniform_int_distribution<int>(0, 255)(rng));
+        const std::size_t n = static_cast<std::size_t>(kout.width) * kout.height;
+        std::vector<float> by_hand(n, -1.0f), compiled(n, -2.0f);
+        std::vector<std::uint8_t> rgb_by_hand(3 * n, 1), rgb_compiled(3 * n, 2);
+        DepthCorrector corrector(kin, kout, FillMode::kMesh, threshold, threads);
+        const ColourImage image = colour ? ColourImage{rgb.data(), w, h} : ColourImage{};
+        corrector.correct(mmtest::metres_image(depth, w, h), image, pose, by_hand.data(),
+                          colour ? rgb_by_hand.data() : nullptr);
+        rotation_cases += corrector.used_rotation_path();
+        corrector.set_avx2_kernel(false);
+        corrector.correct(mmtest::metres_image(depth, w, h), image, pose, compiled.data(),
+                          colour ? rgb_compiled.data() : nullptr);
+        ASSERT_TRUE(mmtest::bit_equal(by_hand, compiled)) << "case " << i;
+        if (colour) ASSERT_EQ(rgb_by_hand, rgb_compiled) << "case " << i;
+    }
+    EXPECT_GT(rotation_cases, 200);
+}
