@@ -93,9 +93,9 @@ void bind_depth_corrector(nb::module_& m) {
         .def_prop_ro("used_rotation_path", &DepthCorrector::used_rotation_path)
         .def("set_rotation_path", &DepthCorrector::set_rotation_path, "enabled"_a,
              "False: the general path for pure rotations too (tests, benchmarks).")
-        .def("set_avx2_kernel", &DepthCorrector::set_avx2_kernel, "enabled"_a,
-             "False: the compiler's rotation pixel kernel on AVX2 CPUs too (tests).")
-        .def_static("avx2_kernel_available", &DepthCorrector::avx2_kernel_available)
+        .def("set_avx2_kernels", &DepthCorrector::set_avx2_kernels, "enabled"_a,
+             "False: the compiler's loops on AVX2 CPUs too (tests).")
+        .def_static("avx2_kernels_available", &DepthCorrector::avx2_kernels_available)
         .def("correct_f32",
              [](DepthCorrector& self, DepthF32 depth, std::optional<Colour> rgb, Pose pose,
                 DepthOut out, std::optional<ColourOut> rgb_out) {

@@ -14,7 +14,7 @@
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
 #include <immintrin.h>
 #define MUTUALMOCAP_AVX512_SCATTER 1
-#define MUTUALMOCAP_AVX2_ROTATION 1
+#define MUTUALMOCAP_AVX2_KERNELS 1
 #endif
 
 namespace mutualmocap {
@@ -37,6 +37,10 @@ struct DepthCorrector::Frame {
     int stores = 0;           // transform_row's store set (kStoreX, kStoreY, kStoreMesh)
     bool spans = true;        // block spans computed (else every block counts as reaching every band)
     bool quad_flags = false;  // the rotation path's quad depth tests computed with the vertices
+    // The rotation path on one thread without colour: each row's points go into the points'
+    // z-buffer as soon as the row is mapped, from a one-row scratch, instead of through two
+    // image-sized arrays read back later (after a tracker has run, those come from memory).
+    bool points_with_rows = false;
 };
 
 struct DepthCorrector::RotationMap {
@@ -157,17 +161,31 @@ void draw_triangle(Vertex p0, Vertex p1, Vertex p2, int width, std::int64_t x_be
     }
 }
 
-// The identity frame's copy (DepthCorrector::copy_identity): out = in where in >= kNearM, else
-// 0; returns whether any input was NaN, inf or negative.
-MUTUALMOCAP_CLONES int copy_near_cut(const float* __restrict in, float* __restrict out,
-                                     std::int64_t n) {
+// Whether any of n float32 metres is NaN, infinite or negative: branch-free, so that it
+// vectorises (NaN fails both comparisons; +inf fails the second).
+MUTUALMOCAP_CLONES int any_bad_depth(const float* __restrict in, std::int64_t n) {
     int any_bad = 0;
     for (std::int64_t p = 0; p < n; ++p) {
         const float d = in[p];
         any_bad |= static_cast<int>(!(d >= 0.0f)) | static_cast<int>(!(d <= kFloatMax));
-        out[p] = d >= DepthCorrector::kNearM ? d : 0.0f;
     }
     return any_bad;
+}
+
+// The first such pixel, -1 if none: the scalar search only once one is known to be there.
+std::int64_t first_bad_depth(const float* in, std::int64_t n) {
+    if (!any_bad_depth(in, n)) return -1;
+    for (std::int64_t p = 0; p < n; ++p) {
+        if (!(in[p] >= 0.0f) || !(in[p] <= kFloatMax)) return p;
+    }
+    return -1;
+}
+
+// The identity frame's copy (DepthCorrector::copy_identity): out = in where in >= kNearM, else
+// 0.
+MUTUALMOCAP_CLONES void copy_near_cut(const float* __restrict in, float* __restrict out,
+                                      std::int64_t n) {
+    for (std::int64_t p = 0; p < n; ++p) out[p] = in[p] >= DepthCorrector::kNearM ? in[p] : 0.0f;
 }
 
 // The per-pixel part of step 1 for one row (docs/correction.md). Restrict pointers and
@@ -356,12 +374,50 @@ __attribute__((target("avx512f,avx512cd"))) void scatter_points_avx512(
 const bool kHasAvx512Scatter =
     __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512cd");
 #endif
+#ifdef MUTUALMOCAP_AVX2_KERNELS
+// The hand-written AVX2 kernels run where GCC's clones would pick their AVX2 versions.
+const bool kUseAvx2Kernels =
+    __builtin_cpu_supports("avx2") && !__builtin_cpu_supports("x86-64-v4");
+#endif
+
+#ifdef MUTUALMOCAP_AVX2_KERNELS
+// The same for AVX2 CPUs, which cannot scatter: 8 points at a time are tested against the band,
+// and only the points in it go through the scalar step, in order (so the result is the scalar
+// loop's, bit for bit). Behind a person most points have no pixel, and whole groups pass.
+__attribute__((target("avx2"))) void scatter_points_avx2(const float* zs,
+                                                        const std::int32_t* targets, int n,
+                                                        std::int32_t band_low,
+                                                        std::int32_t band_high,
+                                                        float* point_depth) {
+    const __m256i below = _mm256_set1_epi32(band_low - 1);
+    const __m256i high = _mm256_set1_epi32(band_high);
+    int k = 0;
+    for (; k + 8 <= n; k += 8) {
+        const __m256i pixel = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(targets + k));
+        const __m256i in_band = _mm256_and_si256(_mm256_cmpgt_epi32(pixel, below),
+                                                 _mm256_cmpgt_epi32(high, pixel));
+        for (unsigned lanes = static_cast<unsigned>(_mm256_movemask_ps(_mm256_castsi256_ps(in_band)));
+             lanes != 0; lanes &= lanes - 1) {
+            const int point = k + __builtin_ctz(lanes);
+            float* cell = point_depth + targets[point];
+            *cell = zs[point] < *cell ? zs[point] : *cell;
+        }
+    }
+    scatter_points_scalar(zs, targets, k, n, band_low, band_high, point_depth);
+}
+#endif
 
 void scatter_points(const float* zs, const std::int32_t* targets, int n, std::int32_t band_low,
-                    std::int32_t band_high, float* point_depth) {
+                    std::int32_t band_high, float* point_depth, bool avx2) {
 #ifdef MUTUALMOCAP_AVX512_SCATTER
     if (kHasAvx512Scatter) {
         scatter_points_avx512(zs, targets, n, band_low, band_high, point_depth);
+        return;
+    }
+#endif
+#ifdef MUTUALMOCAP_AVX2_KERNELS
+    if (avx2 && kUseAvx2Kernels) {
+        scatter_points_avx2(zs, targets, n, band_low, band_high, point_depth);
         return;
     }
 #endif
@@ -685,12 +741,11 @@ MUTUALMOCAP_CLONES void quad_flags_kernel(const float* __restrict zc,
     }
 }
 
-// Columns [x_begin, x_end) of output row y: the triangles' depth merged with the points' as
-// step 2a says (0 = none).
+// Columns [x_begin, x_end) of output row y, in place: the points' depth there (+inf = none)
+// becomes the triangles' depth merged with the points' as step 2a says (0 = none).
 MUTUALMOCAP_CLONES void rotation_row_kernel(const std::int32_t* __restrict flags,
                                             const float* __restrict izs,
-                                            const float* __restrict point_depth,
-                                            float* __restrict depth_out, int y, int x_begin,
+                                            float* __restrict depth, int y, int x_begin,
                                             int x_end, const RotationInputs in) {
     const float yf = static_cast<float>(y);
     const float row_u = in.g[1] * yf + in.g[2];
@@ -701,13 +756,13 @@ MUTUALMOCAP_CLONES void rotation_row_kernel(const std::int32_t* __restrict flags
         RotationHit hit;
         const float triangle =
             rotation_triangle(in, izs, flags, static_cast<float>(x), row_u, row_v, row_w, hit);
-        const float point = point_depth[x];
+        const float point = depth[x];
         const float merged = point < triangle - th ? point : triangle;
-        depth_out[x] = merged == kInfinity ? 0.0f : merged;
+        depth[x] = merged == kInfinity ? 0.0f : merged;
     }
 }
 
-#ifdef MUTUALMOCAP_AVX2_ROTATION
+#ifdef MUTUALMOCAP_AVX2_KERNELS
 // rotation_row_kernel by hand for AVX2 CPUs, 8 pixels at a time, with the same float operations
 // in the same order (bit-identical; std::min/max as min/max_ps with the operands swapped so that
 // ties and signed zeros go the same way). The compiler's AVX2 clone gathers all four values of
@@ -716,8 +771,7 @@ MUTUALMOCAP_CLONES void rotation_row_kernel(const std::int32_t* __restrict flags
 // experiment's input pixels have no depth).
 __attribute__((target("avx2"))) void rotation_row_avx2(const std::int32_t* __restrict flags,
                                                       const float* __restrict izs,
-                                                      const float* __restrict point_depth,
-                                                      float* __restrict depth_out, int y,
+                                                      float* __restrict depth, int y,
                                                       int x_begin, int x_end,
                                                       const RotationInputs in) {
     const float yf = static_cast<float>(y);
@@ -742,7 +796,7 @@ __attribute__((target("avx2"))) void rotation_row_avx2(const std::int32_t* __res
     int x = x_begin;
     for (; x + 8 <= x_end; x += 8) {
         const __m256 xf = _mm256_cvtepi32_ps(_mm256_add_epi32(_mm256_set1_epi32(x), lanes));
-        const __m256 point = _mm256_loadu_ps(point_depth + x);
+        const __m256 point = _mm256_loadu_ps(depth + x);
         const __m256 wh = _mm256_add_ps(_mm256_mul_ps(g6, xf), row_w);
         const __m256 ahead = _mm256_cmp_ps(wh, zero, _CMP_GT_OQ);
         const __m256 inv_w =
@@ -797,13 +851,11 @@ __attribute__((target("avx2"))) void rotation_row_avx2(const std::int32_t* __res
         const __m256 point_wins = _mm256_cmp_ps(point, _mm256_sub_ps(triangle, th), _CMP_LT_OQ);
         const __m256 merged = _mm256_blendv_ps(triangle, point, point_wins);
         const __m256 none = _mm256_cmp_ps(merged, infinity, _CMP_EQ_OQ);
-        _mm256_storeu_ps(depth_out + x, _mm256_andnot_ps(none, merged));
+        _mm256_storeu_ps(depth + x, _mm256_andnot_ps(none, merged));
     }
-    if (x < x_end) rotation_row_kernel(flags, izs, point_depth, depth_out, y, x, x_end, in);
+    if (x < x_end) rotation_row_kernel(flags, izs, depth, y, x, x_end, in);
 }
 
-const bool kUseAvx2Rotation =
-    __builtin_cpu_supports("avx2") && !__builtin_cpu_supports("x86-64-v4");
 #endif
 
 // The output columns of row y whose input position can lie on the vertex grid (step 1 of the
@@ -833,12 +885,9 @@ void grid_columns(const double g[9], int width, int height, int base_width, int 
     if (begin > end) begin = end;
 }
 
-// Output pixels [begin, end) of a row that no triangle reaches: the points alone.
-MUTUALMOCAP_CLONES void points_only(const float* __restrict point_depth,
-                                    float* __restrict depth_out, int begin, int end) {
-    for (int x = begin; x < end; ++x) {
-        depth_out[x] = point_depth[x] == kInfinity ? 0.0f : point_depth[x];
-    }
+// Output pixels [begin, end) of a row that no triangle reaches, in place: the points alone.
+MUTUALMOCAP_CLONES void points_only(float* __restrict depth, int begin, int end) {
+    for (int x = begin; x < end; ++x) depth[x] = depth[x] == kInfinity ? 0.0f : depth[x];
 }
 
 }  // namespace
@@ -876,6 +925,8 @@ DepthCorrector::DepthCorrector(const Intrinsics& camera, const Intrinsics& base,
         point_depth_.assign(base_pixels, 0.0f);
         point_colour_.assign(3 * base_pixels, 0);
         quad_flags_.assign(pixels, 0);
+        row_z_base_.assign(static_cast<std::size_t>(camera_.width), 0.0f);
+        row_targets_.assign(static_cast<std::size_t>(camera_.width), -1);
     }
     blocks_per_row_ = (camera_.width + kBlockColumns - 1) / kBlockColumns;
     block_row_min_.resize(static_cast<std::size_t>(blocks_per_row_) * camera_.height);
@@ -885,9 +936,17 @@ DepthCorrector::DepthCorrector(const Intrinsics& camera, const Intrinsics& base,
 
 DepthCorrector::~DepthCorrector() = default;
 
-bool DepthCorrector::avx2_kernel_available() {
-#ifdef MUTUALMOCAP_AVX2_ROTATION
-    return kUseAvx2Rotation;
+void DepthCorrector::throw_bad_depth(const DepthImage& depth, std::int64_t pixel) const {
+    std::ostringstream msg;
+    msg << "depth: expected finite, non-negative metres (0 = no measurement), got "
+        << depth.metres[pixel] << " at row " << pixel / camera_.width << ", column "
+        << pixel % camera_.width;
+    throw std::invalid_argument(msg.str());
+}
+
+bool DepthCorrector::avx2_kernels_available() {
+#ifdef MUTUALMOCAP_AVX2_KERNELS
+    return kUseAvx2Kernels;
 #else
     return false;
 #endif
@@ -990,6 +1049,18 @@ void DepthCorrector::correct(const DepthImage& depth, const ColourImage& colour,
                                              : kStoreX | kStoreY | kStoreMesh;
     if (frame.spans) frame.stores |= kStoreY;
     frame.quad_flags = rotation_path;
+    frame.points_with_rows = rotation_path && threads == 1 && frame.colour == nullptr;
+    if (frame.points_with_rows) {
+        // The points go into the output while the rows are mapped, so the depth is checked
+        // before: nothing is written on bad input.
+        if (depth.metres != nullptr) {
+            const std::int64_t bad =
+                first_bad_depth(depth.metres, static_cast<std::int64_t>(camera_.width) * height);
+            if (bad >= 0) throw_bad_depth(depth, bad);
+        }
+        std::fill(depth_out, depth_out + static_cast<std::int64_t>(base_.width) * base_.height,
+                  kInfinity);
+    }
     // One contiguous block of input rows per thread: every row costs the same, and the threads
     // then mostly draw the bands their own rows land in, from their own caches.
     const int transform_tasks = std::min(height, threads);
@@ -1000,14 +1071,7 @@ void DepthCorrector::correct(const DepthImage& depth, const ColourImage& colour,
         first_bad_pixel_[task] = transform_rows(frame, begin, end);
     });
     for (const std::int64_t bad : first_bad_pixel_) {
-        if (bad >= 0) {
-            const float value = depth.metres[bad];
-            std::ostringstream msg;
-            msg << "depth: expected finite, non-negative metres (0 = no measurement), got "
-                << value << " at row " << bad / camera_.width << ", column "
-                << bad % camera_.width;
-            throw std::invalid_argument(msg.str());
-        }
+        if (bad >= 0) throw_bad_depth(depth, bad);
     }
 
     const int bands = threads;
@@ -1060,27 +1124,17 @@ bool DepthCorrector::is_identity(const Matrix4& camera_from_base) const {
 void DepthCorrector::copy_identity(const DepthImage& depth, const ColourImage& colour,
                                    float* depth_out, std::uint8_t* colour_out) const {
     const std::int64_t pixels = static_cast<std::int64_t>(camera_.width) * camera_.height;
-    // as transform_row: the input in float32 metres, kept when at least kNearM away; branch-free
-    // so that it vectorises, the bad value looked for only once one is known to be there
-    int any_bad = 0;
+    // as transform_row: the input in float32 metres, kept when at least kNearM away; checked
+    // first, so that nothing is written on bad input
     if (depth.metres != nullptr) {
-        any_bad = copy_near_cut(depth.metres, depth_out, pixels);
+        const std::int64_t bad = first_bad_depth(depth.metres, pixels);
+        if (bad >= 0) throw_bad_depth(depth, bad);
+        copy_near_cut(depth.metres, depth_out, pixels);
     } else {
         const float units_to_m = static_cast<float>(depth.units_to_m);
         for (std::int64_t p = 0; p < pixels; ++p) {
             const float d = static_cast<float>(depth.units[p]) * units_to_m;
             depth_out[p] = d >= kNearM ? d : 0.0f;
-        }
-    }
-    if (any_bad) {
-        for (std::int64_t p = 0; p < pixels; ++p) {
-            const float d = depth.metres[p];
-            if (!(d >= 0.0f) || !(d <= kFloatMax)) {
-                std::ostringstream msg;
-                msg << "depth: expected finite, non-negative metres (0 = no measurement), got " << d
-                    << " at row " << p / camera_.width << ", column " << p % camera_.width;
-                throw std::invalid_argument(msg.str());
-            }
         }
     }
     if (colour.data != nullptr && colour_out != nullptr) {
@@ -1161,10 +1215,12 @@ void DepthCorrector::draw_band_rotation(const Frame& f, const RotationMap& map, 
     const int base_width = base_.width;
     const std::int64_t first = static_cast<std::int64_t>(band_begin) * base_width;
     const std::int64_t last = static_cast<std::int64_t>(band_end) * base_width;
-    float* point_depth = point_depth_.data();
+    // The points' z-buffer is the output itself, which the pixel kernel then turns into the
+    // result in place; with colour, a buffer of its own that the colour pass reads again.
+    float* point_depth = kColour ? point_depth_.data() : f.depth_out;
     std::uint8_t* point_colour = kColour ? point_colour_.data() : nullptr;
-    std::fill(point_depth + first, point_depth + last, kInfinity);
-    for (int row = 0; row < camera_.height; ++row) {
+    if (!f.points_with_rows) std::fill(point_depth + first, point_depth + last, kInfinity);
+    for (int row = 0; row < camera_.height && !f.points_with_rows; ++row) {
         for (int block = 0; block < blocks_per_row_; ++block) {
             const std::size_t slot = static_cast<std::size_t>(row) * blocks_per_row_ + block;
             if (f.spans && (block_row_max_[slot] < band_begin || block_row_min_[slot] >= band_end)) {
@@ -1187,18 +1243,20 @@ void DepthCorrector::draw_band_rotation(const Frame& f, const RotationMap& map, 
         int x_begin, x_end;
         grid_columns(map.g_double, in.width, in.height, base_width, y, x_begin, x_end);
         float* row_out = f.depth_out + row_start;
-        const float* row_points = point_depth + row_start;
-        points_only(row_points, row_out, 0, x_begin);
-#ifdef MUTUALMOCAP_AVX2_ROTATION
-        if (kUseAvx2Rotation && avx2_kernel_enabled_) {
-            rotation_row_avx2(flags, izs, row_points, row_out, y, x_begin, x_end, in);
+        if constexpr (kColour) {
+            std::copy(point_depth + row_start, point_depth + row_start + base_width, row_out);
+        }
+        points_only(row_out, 0, x_begin);
+#ifdef MUTUALMOCAP_AVX2_KERNELS
+        if (kUseAvx2Kernels && avx2_kernels_enabled_) {
+            rotation_row_avx2(flags, izs, row_out, y, x_begin, x_end, in);
         } else {
-            rotation_row_kernel(flags, izs, row_points, row_out, y, x_begin, x_end, in);
+            rotation_row_kernel(flags, izs, row_out, y, x_begin, x_end, in);
         }
 #else
-        rotation_row_kernel(flags, izs, row_points, row_out, y, x_begin, x_end, in);
+        rotation_row_kernel(flags, izs, row_out, y, x_begin, x_end, in);
 #endif
-        points_only(row_points, row_out, x_end, base_width);
+        points_only(row_out, x_end, base_width);
         if constexpr (kColour) {
             // The colour of what won each pixel: the triangle's perspective-correct mix, the
             // point's colour, or black.
@@ -1285,10 +1343,11 @@ std::int64_t DepthCorrector::transform_rows(const Frame& f, int row_begin, int r
         float* z_camera = z_camera_.data() + row_start;
         std::int32_t* xs = x_fixed_.data() + row_start;
         std::int32_t* ys = y_fixed_.data() + row_start;
-        float* zs = z_base_.data() + row_start;
+        float* zs = f.points_with_rows ? row_z_base_.data() : z_base_.data() + row_start;
         float* izs = inv_z_base_.data() + row_start;
         std::uint8_t* drawable = drawable_.data() + row_start;
-        std::int32_t* targets = point_target_.data() + row_start;
+        std::int32_t* targets =
+            f.points_with_rows ? row_targets_.data() : point_target_.data() + row_start;
         const bool any_bad =
             f.depth.metres != nullptr
                 ? transform_row_metres(f.stores, f.depth.metres + row_start, z_camera, xs, ys,
@@ -1301,6 +1360,10 @@ std::int64_t DepthCorrector::transform_rows(const Frame& f, int row_begin, int r
                 const float d = f.depth.metres[row_start + u];
                 if (!(d >= 0.0f) || !(d <= kFloatMax)) return row_start + u;
             }
+        }
+        if (f.points_with_rows) {
+            scatter_points(zs, targets, width, 0, base_.width * base_.height, f.depth_out,
+                           avx2_kernels_enabled_);
         }
         // The quads above this row, while both rows are in cache; those above a task's first
         // row wait for the neighbouring task (correct() does them).
@@ -1473,7 +1536,8 @@ void DepthCorrector::draw_points(const Frame& f, int row, int block, int band_be
     const std::int32_t* target = point_target_.data() + first;
     const std::int32_t band_low = band_begin * base_width, band_high = band_end * base_width;
     if constexpr (!kColour) {
-        scatter_points(zs + first, target, n, band_low, band_high, point_depth);
+        scatter_points(zs + first, target, n, band_low, band_high, point_depth,
+                       avx2_kernels_enabled_);
     } else {
         for (int k = 0; k < n; ++k) {
             const float z = zs[first + k];

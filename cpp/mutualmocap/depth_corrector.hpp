@@ -66,8 +66,8 @@ public:
     // Renders `depth` (seen by the camera) from the Base camera. camera_from_base is the paper's
     // M_CB (Eq. 5). Writes depth_out (base height x width, metres, 0 = none) and, when both
     // colour and colour_out are given, colour_out (base height x width x 3, black = none).
-    // Throws std::invalid_argument on bad input (sizes, NaN/inf/negative depth, non-rigid pose),
-    // having written nothing it promised to keep: the outputs are undefined after a throw.
+    // Throws std::invalid_argument on bad input (sizes, NaN/inf/negative depth, non-rigid pose)
+    // before writing anything.
     // One call at a time per corrector (a concurrent call throws std::logic_error).
     void correct(const DepthImage& depth, const ColourImage& colour,
                  const Matrix4& camera_from_base, float* depth_out,
@@ -77,17 +77,19 @@ public:
     // the rotation path: rasterised in the input image, exact for rays, faster
     // (docs/correction.md, "Pure rotations"). Tests and benchmarks turn it off to compare.
     void set_rotation_path(bool enabled) { rotation_path_enabled_ = enabled; }
-    // On AVX2 CPUs without AVX-512 the rotation path's pixel kernel is written by hand for
-    // AVX2 (bit-identical to the compiler's vectorised loop); tests turn it off to compare.
-    void set_avx2_kernel(bool enabled) { avx2_kernel_enabled_ = enabled; }
-    // Whether this CPU takes that kernel (when enabled).
-    static bool avx2_kernel_available();
+    // On AVX2 CPUs without AVX-512, the rotation path's pixel kernel and the points' scatter
+    // are written by hand for AVX2 (bit-identical to the compiler's loop and the scalar loop);
+    // tests turn them off to compare.
+    void set_avx2_kernels(bool enabled) { avx2_kernels_enabled_ = enabled; }
+    // Whether this CPU takes those kernels (when enabled).
+    static bool avx2_kernels_available();
     // Whether the last successful correct() took the rotation path.
     bool used_rotation_path() const { return used_rotation_path_; }
 
 private:
     struct Frame;
     struct RotationMap;
+    [[noreturn]] void throw_bad_depth(const DepthImage& depth, std::int64_t pixel) const;
     bool is_identity(const Matrix4& camera_from_base) const;
     void copy_identity(const DepthImage& depth, const ColourImage& colour, float* depth_out,
                        std::uint8_t* colour_out) const;
@@ -123,6 +125,8 @@ private:
     std::vector<float> z_camera_;         // input depth, metres (0 = none)
     std::vector<std::uint8_t> drawable_;  // 1 = has depth and projects into the guard band
     std::vector<std::int32_t> point_target_;  // the point's pixel in the base image, -1 = none
+    std::vector<float> row_z_base_;           // z_base_ and point_target_ of one row (Frame::
+    std::vector<std::int32_t> row_targets_;   // points_with_rows)
     // Per input row and block of kBlockColumns vertices: the base rows its vertices reach.
     int blocks_per_row_ = 0;
     std::vector<std::int32_t> block_row_min_;
@@ -132,7 +136,7 @@ private:
     std::vector<std::int32_t> quad_flags_;
     bool rotation_path_enabled_ = true;
     bool used_rotation_path_ = false;
-    bool avx2_kernel_enabled_ = true;
+    bool avx2_kernels_enabled_ = true;
     // Mesh mode: the points' own z-buffer (base image), merged with the triangles' at the end.
     std::vector<float> point_depth_;
     std::vector<std::uint8_t> point_colour_;

@@ -520,6 +520,43 @@ TEST(DepthCorrector, CorrectRejectsBadInput) {
     }
 }
 
+// Bad depth is found before anything is written, on every path: the identity copy, the
+// rotation path (whose one-thread form draws the points into the output as it maps the rows),
+// the general path, with and without colour, on one thread and two.
+TEST(DepthCorrector, BadDepthLeavesTheOutputsUntouched) {
+    const int w = 48, h = 36;
+    const Intrinsics k = mmtest::intrinsics(40, 40, 23.5, 17.5, w, h);
+    std::mt19937 rng(21);
+    const std::vector<float> depth = random_depth(rng, w, h, 0.2, 1.0f, 3.0f);
+    Matrix4 moved = mmtest::rot_z(mmtest::deg(12));
+    moved[3] = 0.05;
+    const Matrix4 poses[] = {identity4(), mmtest::rot_z(mmtest::deg(12)), moved};
+    std::vector<std::uint8_t> rgb(static_cast<std::size_t>(w) * h * 3, 99);
+    for (FillMode mode : kModes) {
+        for (int threads : {1, 2}) {
+            DepthCorrector c(k, k, mode, 0.1, threads);
+            for (const Matrix4& pose : poses) {
+                for (bool colour : {false, true}) {
+                    for (int pixel : {0, w * h / 2 + 5, w * h - 1}) {
+                        std::vector<float> d = depth;
+                        d[pixel] = std::numeric_limits<float>::quiet_NaN();
+                        std::vector<float> out(d.size(), 7.0f);
+                        std::vector<std::uint8_t> rgb_out(rgb.size(), 5);
+                        EXPECT_THROW(c.correct(mmtest::metres_image(d, w, h),
+                                               colour ? ColourImage{rgb.data(), w, h} : ColourImage{},
+                                               pose, out.data(), colour ? rgb_out.data() : nullptr),
+                                     std::invalid_argument);
+                        EXPECT_TRUE(std::all_of(out.begin(), out.end(), [](float v) { return v == 7.0f; }))
+                            << mode_name(mode) << " threads " << threads << " pixel " << pixel;
+                        EXPECT_TRUE(std::all_of(rgb_out.begin(), rgb_out.end(),
+                                                [](std::uint8_t v) { return v == 5; }));
+                    }
+                }
+            }
+        }
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Concurrency: one corrector, two callers.
 

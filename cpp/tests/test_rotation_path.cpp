@@ -238,12 +238,12 @@ TEST(RotationPath, AHairOffTheIdentityAgreesWithTheIdentityCopy) {
     }
 }
 
-// The rotation path's AVX2 pixel kernel against the compiler's vectorised loop: the same depth
-// and colour, bit for bit, on scenes with and without holes, odd widths (the kernel's tail),
+// The AVX2 kernels (the rotation path's pixel kernel, the points' scatter) against the
+// compiler's vectorised loop and the scalar loop: the same depth and colour, bit for bit, on scenes with and without holes, odd widths (the kernel's tail),
 // absurd cameras and depths, and any thread count.
-TEST(RotationPath, TheAvx2KernelMatchesTheCompilersBitForBit) {
-    if (!DepthCorrector::avx2_kernel_available()) {
-        GTEST_SKIP() << "this CPU does not take the AVX2 kernel (no AVX2, or AVX-512)";
+TEST(RotationPath, TheAvx2KernelsMatchTheCompilersBitForBit) {
+    if (!DepthCorrector::avx2_kernels_available()) {
+        GTEST_SKIP() << "this CPU does not take the AVX2 kernels (no AVX2, or AVX-512)";
     }
     std::mt19937 rng(4242u);
     std::uniform_real_distribution<double> u01(0.0, 1.0);
@@ -280,18 +280,23 @@ TEST(RotationPath, TheAvx2KernelMatchesTheCompilersBitForBit) {
         std::vector<std::uint8_t> rgb(depth.size() * 3);
         for (auto& c : rgb) c = static_cast<std::uint8_t>(std::uniform_int_distribution<int>(0, 255)(rng));
         const std::size_t n = static_cast<std::size_t>(kout.width) * kout.height;
-        std::vector<float> by_hand(n, -1.0f), compiled(n, -2.0f);
-        std::vector<std::uint8_t> rgb_by_hand(3 * n, 1), rgb_compiled(3 * n, 2);
-        DepthCorrector corrector(kin, kout, FillMode::kMesh, threshold, threads);
         const ColourImage image = colour ? ColourImage{rgb.data(), w, h} : ColourImage{};
-        corrector.correct(mmtest::metres_image(depth, w, h), image, pose, by_hand.data(),
-                          colour ? rgb_by_hand.data() : nullptr);
-        rotation_cases += corrector.used_rotation_path();
-        corrector.set_avx2_kernel(false);
-        corrector.correct(mmtest::metres_image(depth, w, h), image, pose, compiled.data(),
-                          colour ? rgb_compiled.data() : nullptr);
-        ASSERT_TRUE(mmtest::bit_equal(by_hand, compiled)) << "case " << i;
-        if (colour) ASSERT_EQ(rgb_by_hand, rgb_compiled) << "case " << i;
+        // the rotation path, then the scatter on the general mesh path and in splatting
+        for (int path = 0; path < 3; ++path) {
+            std::vector<float> by_hand(n, -1.0f), compiled(n, -2.0f);
+            std::vector<std::uint8_t> rgb_by_hand(3 * n, 1), rgb_compiled(3 * n, 2);
+            DepthCorrector corrector(kin, kout, path == 2 ? FillMode::kSplat : FillMode::kMesh,
+                                     threshold, threads);
+            corrector.set_rotation_path(path == 0);
+            corrector.correct(mmtest::metres_image(depth, w, h), image, pose, by_hand.data(),
+                              colour ? rgb_by_hand.data() : nullptr);
+            if (path == 0) rotation_cases += corrector.used_rotation_path();
+            corrector.set_avx2_kernels(false);
+            corrector.correct(mmtest::metres_image(depth, w, h), image, pose, compiled.data(),
+                              colour ? rgb_compiled.data() : nullptr);
+            ASSERT_TRUE(mmtest::bit_equal(by_hand, compiled)) << "case " << i << " path " << path;
+            if (colour) ASSERT_EQ(rgb_by_hand, rgb_compiled) << "case " << i << " path " << path;
+        }
     }
     EXPECT_GT(rotation_cases, 200);
 }
