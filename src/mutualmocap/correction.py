@@ -15,7 +15,7 @@ import numpy as np
 
 from . import _core
 from .camera import Intrinsics
-from .geometry import LEVEL_CAMERA_AXES, rigid, rotation_y, validate_rigid
+from .geometry import validate_rigid
 
 __all__ = ["DepthCorrector", "CorrectedFrame", "base_pose", "BASE_POLICIES", "FILL_MODES"]
 
@@ -171,13 +171,14 @@ def base_pose(policy: str, world_from_camera, *, world_from_base=None, target_in
             raise ValueError(f"world_from_base: expected a level Base (y axis along gravity, world -Y), got y axis {down.tolist()}")
         return fixed
     if policy == "level":
-        forward = world_from_camera[:3, 2]
-        heading = np.array([forward[0], 0.0, forward[2]])
-        if np.linalg.norm(heading) < 1e-6:
+        # in plain floats: it runs on every frame, and NumPy's per-call cost dominates 4x4 work
+        m = world_from_camera.tolist()
+        heading = (m[0][2], 0.0, m[2][2])  # the optical axis on the floor
+        if math.hypot(heading[0], heading[2]) < 1e-6:
             # Looking straight down the image's top points ahead; straight up, its bottom does.
-            up = -world_from_camera[:3, 1]
-            heading = np.array([up[0], 0.0, up[2]]) * -np.sign(forward[1])
-        return _level_base(heading, camera_in_world)
+            down = float((m[1][2] > 0) - (m[1][2] < 0))
+            heading = (m[0][1] * down, 0.0, m[2][1] * down)
+        return _level_base(heading, (m[0][3], m[1][3], m[2][3]))
     if policy == "target":
         if target_in_world is None:
             raise ValueError('target_in_world: the "target" policy needs the tracked partner\'s position, got None')
@@ -207,9 +208,13 @@ def base_pose(policy: str, world_from_camera, *, world_from_base=None, target_in
 
 
 def _level_base(heading, position) -> np.ndarray:
-    """A level Base looking along the horizontal ``heading`` from ``position``: Ry(θ') @ axes."""
+    """A level Base looking along the horizontal ``heading`` from ``position``: Ry(θ') @ axes,
+    the product written out (``LEVEL_CAMERA_AXES`` = diag(−1, −1, 1) negates Ry's first two
+    columns)."""
     heading_rad = math.atan2(heading[0], heading[2])
-    return rigid(rotation_y(heading_rad) @ LEVEL_CAMERA_AXES, position)
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    x, y, z = (float(v) for v in position)
+    return np.array([[-c, 0.0, s, x], [0.0, -1.0, 0.0, y], [s, 0.0, c, z], [0.0, 0.0, 0.0, 1.0]])
 
 
 def _camera_from_base(world_from_camera: np.ndarray, world_from_base: np.ndarray) -> np.ndarray:

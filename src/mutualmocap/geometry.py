@@ -150,9 +150,14 @@ def validate_rigid(a_from_b, name: str = "transform", tolerance: float = RIGID_T
         raise ValueError(f"{name}: expected a finite rigid 4x4 matrix, got non-finite values {m.tolist()}")
     if abs(last[0]) + abs(last[1]) + abs(last[2]) + abs(last[3] - 1.0) > tolerance:
         raise ValueError(f"{name}: expected the last row to be 0 0 0 1, got {last}")
-    columns = ((r00, r10, r20), (r01, r11, r21), (r02, r12, r22))
-    error = max(abs(sum(a * b for a, b in zip(columns[i], columns[j])) - (1.0 if i == j else 0.0))
-                for i in range(3) for j in range(i, 3))
+    # max |RᵀR − I| over the upper triangle (columns i and j), written out: generators over
+    # the nine entries cost more than the rest of the check
+    error = max(abs(r00 * r00 + r10 * r10 + r20 * r20 - 1.0),
+                abs(r01 * r01 + r11 * r11 + r21 * r21 - 1.0),
+                abs(r02 * r02 + r12 * r12 + r22 * r22 - 1.0),
+                abs(r00 * r01 + r10 * r11 + r20 * r21),
+                abs(r00 * r02 + r10 * r12 + r20 * r22),
+                abs(r01 * r02 + r11 * r12 + r21 * r22))
     det = (r00 * (r11 * r22 - r12 * r21) - r01 * (r10 * r22 - r12 * r20)
            + r02 * (r10 * r21 - r11 * r20))
     if error > tolerance or det < 0:
