@@ -314,6 +314,7 @@ def bench_resolution(width: int, height: int, *, mm: Any, cv2: Any, peers: Any,
     variants: dict[str, list[np.ndarray]] = {}  # ours: every thread count, out= and not
     triangle_count: int | None = None
     mesh_paths: dict[str, str] = {}  # which mesh rule ours_mesh took, per thread count
+    compiler_loops: dict[str, np.ndarray] = {}  # ours without the AVX2 kernels, per fill
     # ---- ours
     if mm is not None:
         for fill in ("splat", "mesh"):
@@ -352,6 +353,21 @@ def bench_resolution(width: int, height: int, *, mm: Any, cv2: Any, peers: Any,
                         return c.correct(depth_m, world_from_camera, world_from_base, out=o)
 
                     methods.append(Method(("ours_mesh_general_rule", str(threads)), call_general))
+                if (threads == 1 and hasattr(core, "set_avx2_kernels")
+                        and core.avx2_kernels_available()):
+                    # What the hand-written AVX2 kernels (an AVX2 CPU without AVX-512) give
+                    # over the compiler's loops: a corrector of its own with them off.
+                    plain = mm.DepthCorrector(intrinsics, fill=fill,
+                                              fill_threshold_m=THRESHOLD_M, threads=threads)
+                    plain._core.set_avx2_kernels(False)
+                    plain_out = np.empty((height, width), np.float32)
+
+                    def call_plain(c=plain, o=plain_out) -> Any:
+                        return c.correct(depth_m, world_from_camera, world_from_base, out=o)
+
+                    methods.append(Method((f"ours_{fill}_compiler_loops", str(threads)),
+                                          call_plain))
+                    compiler_loops.setdefault(fill, call_plain().depth_m.copy())
                 variants.setdefault(fill, []).append(call_alloc().depth_m.copy())
                 if fill == "mesh" and hasattr(core, "used_rotation_path"):
                     mesh_paths[str(threads)] = (
@@ -481,6 +497,9 @@ def bench_resolution(width: int, height: int, *, mm: Any, cv2: Any, peers: Any,
     for fill, images in variants.items():
         sanity[f"ours_{fill}_bit_identical_across_threads_and_out"] = bool(
             all(np.array_equal(images[0], image) for image in images))
+    for fill, image in compiler_loops.items():
+        sanity[f"ours_{fill}_bit_identical_with_compiler_loops"] = bool(
+            np.array_equal(variants[fill][0], image))
     if mesh_paths:
         sanity["ours_mesh_rule_by_threads"] = mesh_paths
 
@@ -580,6 +599,9 @@ def main(argv: list[str] | None = None) -> int:
             "rotation path (docs/correction.md, 'Pure rotations'); ours_mesh_general_rule times "
             "the general rule (the snapped forward rasteriser of any Base pose) on the same "
             "frame.",
+            "ours_*_compiler_loops (only on AVX2 CPUs without AVX-512): the same corrector with "
+            "its hand-written AVX2 kernels off (set_avx2_kernels(False)), the compiler's loops "
+            "instead; the output is bit-identical.",
         ],
         "skipped": skipped,
         "results": {},

@@ -37,9 +37,10 @@ struct DepthCorrector::Frame {
     int stores = 0;           // transform_row's store set (kStoreX, kStoreY, kStoreMesh)
     bool spans = true;        // block spans computed (else every block counts as reaching every band)
     bool quad_flags = false;  // the rotation path's quad depth tests computed with the vertices
-    // The rotation path on one thread without colour: each row's points go into the points'
-    // z-buffer as soon as the row is mapped, from a one-row scratch, instead of through two
-    // image-sized arrays read back later (after a tracker has run, those come from memory).
+    // The rotation path on one thread without colour: each row's points go into the output
+    // (the points' z-buffer until the pixel kernel runs) as soon as the row is mapped, from a
+    // one-row scratch, instead of through two image-sized arrays read back later (after a
+    // tracker has run, those come from memory).
     bool points_with_rows = false;
 };
 
@@ -378,9 +379,7 @@ const bool kHasAvx512Scatter =
 // The hand-written AVX2 kernels run where GCC's clones would pick their AVX2 versions.
 const bool kUseAvx2Kernels =
     __builtin_cpu_supports("avx2") && !__builtin_cpu_supports("x86-64-v4");
-#endif
 
-#ifdef MUTUALMOCAP_AVX2_KERNELS
 // The same for AVX2 CPUs, which cannot scatter: 8 points at a time are tested against the band,
 // and only the points in it go through the scalar step, in order (so the result is the scalar
 // loop's, bit for bit). Behind a person most points have no pixel, and whole groups pass.
@@ -396,8 +395,8 @@ __attribute__((target("avx2"))) void scatter_points_avx2(const float* zs,
         const __m256i pixel = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(targets + k));
         const __m256i in_band = _mm256_and_si256(_mm256_cmpgt_epi32(pixel, below),
                                                  _mm256_cmpgt_epi32(high, pixel));
-        for (unsigned lanes = static_cast<unsigned>(_mm256_movemask_ps(_mm256_castsi256_ps(in_band)));
-             lanes != 0; lanes &= lanes - 1) {
+        unsigned lanes = static_cast<unsigned>(_mm256_movemask_ps(_mm256_castsi256_ps(in_band)));
+        for (; lanes != 0; lanes &= lanes - 1) {
             const int point = k + __builtin_ctz(lanes);
             float* cell = point_depth + targets[point];
             *cell = zs[point] < *cell ? zs[point] : *cell;
