@@ -100,14 +100,16 @@ def fuse_joints(observations: list[Observation], outlier_m: float = 0.25) -> tup
     The confidence is the largest kept one's. Joints nobody supports come from the most
     confident observation that has them, unseen, with confidence 0. Vectorised over joints:
     the hub runs this for every person at its state rate."""
+    if len(observations) == 1:  # the common case, without stacking (the same values)
+        o = observations[0]
+        confidence = np.asarray(o.confidence)
+        supported = np.asarray(o.supported) & (confidence > 0)
+        return np.array(o.joints), np.where(supported, confidence, 0.0), supported
     joints = np.stack([o.joints for o in observations])            # (N, 15, 3)
     confidence = np.stack([o.confidence for o in observations])    # (N, 15)
     supported = np.stack([o.supported for o in observations]) & (confidence > 0)
     weights = np.where(supported, confidence, 0.0)
     seen = supported.any(axis=0)
-    count = len(observations)
-    if count == 1:
-        return joints[0].copy(), weights[0].copy(), seen
     # the weighted median of each joint's coordinates: the first sorted value whose running
     # weight reaches half the total
     order = np.argsort(joints, axis=0, kind="stable")
