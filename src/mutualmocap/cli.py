@@ -620,6 +620,7 @@ def _hub_endpoints(host: str, port: int, flag: str, keys) -> tuple[str, str]:
 
 
 def _hub(args) -> int:
+    import gc
     import threading
 
     from .session.hub import Hub
@@ -646,6 +647,11 @@ def _hub(args) -> int:
         if type(error).__name__ == "ZMQError":
             raise OSError(f"--port: could not listen on {inbound} and {outbound}: {error}") from None
         raise
+    # This process is the hub: everything alive now (modules, NumPy, ZeroMQ) is moved out of
+    # the garbage collector's reach. A full collection over it took ~20 ms, the hub's slowest
+    # ticks (docs/protocol.md, "Load"); what the session allocates from here on is collected.
+    gc.collect()
+    gc.freeze()
     thread = threading.Thread(target=hub.run, daemon=True)
     thread.start()
     print(f"hub: nodes publish to {hub.inbound_endpoint}; state at {args.rate:g}/s on {hub.outbound_endpoint}"

@@ -24,7 +24,6 @@ the checks, the fusion and the recording are the same as over ZeroMQ.
 
 from __future__ import annotations
 
-import gc
 import logging
 import threading
 import time
@@ -200,11 +199,6 @@ class Hub:
         poller.register(self._in, self._zmq.POLLIN)
         for monitor in self._monitors:
             poller.register(monitor, self._zmq.POLLIN)
-        # Everything alive now (modules, NumPy, ZeroMQ: some 100 000 objects) is moved out of
-        # the collector's reach: a full collection over it took ~20 ms, the hub's slowest ticks.
-        # What the session allocates from here on is still collected.
-        gc.collect()
-        gc.freeze()
         next_state = _now_ns() + self.period_ns
         while not self._stop.is_set():
             wait_ms = max(0, (next_state - _now_ns()) // 1_000_000)

@@ -254,7 +254,7 @@ def _person_out(p, where: str, id_key: str, identity, flags) -> dict:
 
 def _people_out(people, id_key: str, identities, flags) -> list[dict]:
     """Every person's encoded entry, the arrays of all people checked and converted at once (a
-    state of 16 people: 0.45 -> 0.1 ms); when something is wrong, _person_out person by person,
+    state of 16 people: 0.45 -> 0.08 ms); when something is wrong, _person_out person by person,
     so that the error names the person and the field. The bytes are _person_out's."""
     count = len(people)
     try:
@@ -279,7 +279,7 @@ def _people_out(people, id_key: str, identities, flags) -> list[dict]:
 
 def _people_in(entries: list, id_key: str) -> list[tuple]:
     """(identity, joints, confidence, flags) of every entry, the arrays of all decoded and
-    checked at once (a state of 16 people: 0.8 -> 0.2 ms); when something is wrong, _person_in
+    checked at once (a state of 16 people: 0.82 -> 0.12 ms); when something is wrong, _person_in
     entry by entry, so that the error names the person and the field."""
     joint_bytes, confidence_bytes = JOINT_COUNT * 3 * 4, JOINT_COUNT * 4
     flag_bytes = (JOINT_COUNT + 7) // 8
