@@ -68,6 +68,17 @@ def test_two_observers_average_and_an_outlier_is_dropped():
     assert np.allclose(joints, truth)
 
 
+def test_one_observation_comes_back_as_it_is_in_new_arrays():
+    truth = body_at(hmd_at(0, 2.0, math.pi))
+    supported = np.arange(15) % 3 != 0
+    o = observe("a", 1, truth, 0.7, supported.astype(np.uint8))  # flags as numbers: still bool out
+    joints, confidence, seen = fuse_joints([o])
+    assert seen.dtype == bool and np.array_equal(seen, supported)
+    assert np.array_equal(joints, truth) and np.array_equal(confidence, np.where(supported, 0.7, 0.0))
+    joints[0] += 1.0  # the caller may change what comes back
+    assert np.array_equal(o.joints, truth)
+
+
 def test_unsupported_joints_come_from_the_most_confident_and_are_unseen():
     truth = body_at(hmd_at(0, 2.0, math.pi))
     none = np.zeros(15, bool)

@@ -92,6 +92,34 @@ def test_nothing_invalid_is_sent(message, match):
         encode(message)
 
 
+def test_the_first_bad_person_is_named():
+    """People are checked all at once for speed, but an error still names the first bad person
+    and field, as a person-by-person check would: here person 0's user, before person 1's
+    joints or id."""
+    good, bad = person(), person()
+    nan_joints = np.full((15, 3), np.nan)
+    cases = [
+        (PersonState(1, "bad user!", good.joints, good.confidence, good.supported),
+         PersonState(2, "", nan_joints, good.confidence, good.supported)),
+        (PersonState(1, "bad user!", good.joints, good.confidence, good.supported),
+         PersonState(-1, "", bad.joints, bad.confidence, bad.supported)),
+    ]
+    for people in cases:
+        with pytest.raises(ProtocolError, match=r"people\[0\]\.user: expected a node id"):
+            encode(SessionState("hub", 1, 1, state_t_ns=1, people=people))
+    entries = [{"person": 1, "joints": good.joints.astype("<f4").tobytes(),
+                "confidence": good.confidence.astype("<f4").tobytes(),
+                "flags": np.packbits(good.supported).tobytes()}]  # no user
+    entries.append({**entries[0], "person": -1, "user": ""})
+    with pytest.raises(ProtocolError, match=r"people\[0\]\.user: missing"):
+        decode(_packed(kind="state", state_t_ns=1, people=entries))
+    # huge numbers in a later person: still the earlier person's error, not an OverflowError
+    huge = [[10 ** 400] * 3] * 15
+    with pytest.raises(ProtocolError, match=r"people\[0\]\.confidence: expected values in \[0, 1\]"):
+        encode(Skeletons("n", 0, 0, people=(ObservedPerson(1, good.joints, np.full(15, 2.0), good.supported),
+                                            ObservedPerson(2, huge, good.confidence, good.supported))))
+
+
 def test_encode_refuses_what_is_not_a_message():
     with pytest.raises(TypeError, match="message: expected one of Hello"):
         encode({"kind": "hello"})

@@ -935,6 +935,19 @@ DepthCorrector::DepthCorrector(const Intrinsics& camera, const Intrinsics& base,
 
 DepthCorrector::~DepthCorrector() = default;
 
+bool DepthCorrector::output_overlaps_input(const DepthImage& depth, const float* depth_out) const {
+    const std::size_t pixels = static_cast<std::size_t>(camera_.width) * camera_.height;
+    const auto in_begin = depth.metres != nullptr
+                              ? reinterpret_cast<std::uintptr_t>(depth.metres)
+                              : reinterpret_cast<std::uintptr_t>(depth.units);
+    const std::uintptr_t in_end =
+        in_begin + pixels * (depth.metres != nullptr ? sizeof(float) : sizeof(std::uint16_t));
+    const auto out_begin = reinterpret_cast<std::uintptr_t>(depth_out);
+    const std::uintptr_t out_end =
+        out_begin + static_cast<std::size_t>(base_.width) * base_.height * sizeof(float);
+    return out_begin < in_end && in_begin < out_end;
+}
+
 void DepthCorrector::throw_bad_depth(const DepthImage& depth, std::int64_t pixel) const {
     std::ostringstream msg;
     msg << "depth: expected finite, non-negative metres (0 = no measurement), got "
@@ -1048,7 +1061,10 @@ void DepthCorrector::correct(const DepthImage& depth, const ColourImage& colour,
                                              : kStoreX | kStoreY | kStoreMesh;
     if (frame.spans) frame.stores |= kStoreY;
     frame.quad_flags = rotation_path;
-    frame.points_with_rows = rotation_path && threads == 1 && frame.colour == nullptr;
+    // (not when the output is the input's memory, as in place: the points would overwrite rows
+    // not yet read)
+    frame.points_with_rows = rotation_path && threads == 1 && frame.colour == nullptr &&
+                             !output_overlaps_input(depth, depth_out);
     if (frame.points_with_rows) {
         // The points go into the output while the rows are mapped, so the depth is checked
         // before: nothing is written on bad input.

@@ -90,6 +90,7 @@ private:
     struct Frame;
     struct RotationMap;
     [[noreturn]] void throw_bad_depth(const DepthImage& depth, std::int64_t pixel) const;
+    bool output_overlaps_input(const DepthImage& depth, const float* depth_out) const;
     bool is_identity(const Matrix4& camera_from_base) const;
     void copy_identity(const DepthImage& depth, const ColourImage& colour, float* depth_out,
                        std::uint8_t* colour_out) const;

@@ -557,6 +557,33 @@ TEST(DepthCorrector, BadDepthLeavesTheOutputsUntouched) {
     }
 }
 
+// The output may be the input's own memory (in place): every path gives what it gives into a
+// buffer of its own (the rotation path's one-thread form draws the points into the output as
+// it maps the rows, so it must not run in place).
+TEST(DepthCorrector, InPlaceGivesTheSameAsASeparateOutput) {
+    const int w = 48, h = 36;
+    const Intrinsics k = mmtest::intrinsics(40, 40, 23.5, 17.5, w, h);
+    std::mt19937 rng(22);
+    const std::vector<float> depth = random_depth(rng, w, h, 0.2, 1.0f, 3.0f);
+    Matrix4 moved = mmtest::rot_z(mmtest::deg(12));
+    moved[3] = 0.05;
+    const Matrix4 poses[] = {identity4(), mmtest::rot_z(mmtest::deg(12)), moved};
+    for (FillMode mode : kModes) {
+        for (int threads : {1, 2}) {
+            DepthCorrector c(k, k, mode, 0.1, threads);
+            for (const Matrix4& pose : poses) {
+                std::vector<float> separate(depth.size());
+                c.correct(mmtest::metres_image(depth, w, h), {}, pose, separate.data(), nullptr);
+                std::vector<float> buffer = depth;
+                ASSERT_NO_THROW(c.correct(mmtest::metres_image(buffer, w, h), {}, pose, buffer.data(),
+                                          nullptr))
+                    << mode_name(mode) << " threads " << threads;
+                EXPECT_TRUE(mmtest::bit_equal(buffer, separate)) << mode_name(mode) << " threads " << threads;
+            }
+        }
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Concurrency: one corrector, two callers.
 

@@ -104,7 +104,7 @@ def fuse_joints(observations: list[Observation], outlier_m: float = 0.25) -> tup
         o = observations[0]
         confidence = np.asarray(o.confidence)
         supported = np.asarray(o.supported) & (confidence > 0)
-        return np.array(o.joints), np.where(supported, confidence, 0.0), supported
+        return np.array(o.joints), np.where(supported, confidence, 0.0), supported.astype(bool)
     joints = np.stack([o.joints for o in observations])            # (N, 15, 3)
     confidence = np.stack([o.confidence for o in observations])    # (N, 15)
     supported = np.stack([o.supported for o in observations]) & (confidence > 0)

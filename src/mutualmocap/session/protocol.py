@@ -147,18 +147,27 @@ def encode(message) -> bytes:
                     world_from_hmd=_rigid(message.world_from_hmd, "world_from_hmd").astype("<f8").tobytes())
     elif kind == "skeletons":
         people = _people(message.people, ObservedPerson, "people")
-        body.update(capture_t_ns=_integer(message.capture_t_ns, "capture_t_ns"),
-                    people=_people_out(people, "track", [p.track_id for p in people],
-                                       [p.supported for p in people]))
+        try:
+            out = _people_out(people, "track", [p.track_id for p in people], [p.supported for p in people])
+        except ProtocolError:  # the per-person order, so that the error is the first one
+            out = [_person_out(p, f"people[{k}]", "track", p.track_id, p.supported) for k, p in enumerate(people)]
+        body.update(capture_t_ns=_integer(message.capture_t_ns, "capture_t_ns"), people=out)
     elif kind == "pong":
         body.update(ping_node=_node_id(message.ping_node, "ping_node"),
                     ping_seq=_integer(message.ping_seq, "ping_seq", 0), t0_ns=_integer(message.t0_ns, "t0_ns"),
                     t1_ns=_integer(message.t1_ns, "t1_ns"))
     elif kind == "state":
         people = _people(message.people, PersonState, "people")
-        out = _people_out(people, "person", [p.person for p in people], [p.seen for p in people])
-        for k, (p, entry) in enumerate(zip(people, out)):
-            entry["user"] = "" if p.user == "" else _node_id(p.user, f"people[{k}].user")
+        try:
+            out = _people_out(people, "person", [p.person for p in people], [p.seen for p in people])
+            for k, (p, entry) in enumerate(zip(people, out)):
+                entry["user"] = "" if p.user == "" else _node_id(p.user, f"people[{k}].user")
+        except ProtocolError:  # person by person, each one's fields before the next one's
+            out = []
+            for k, p in enumerate(people):
+                entry = _person_out(p, f"people[{k}]", "person", p.person, p.seen)
+                entry["user"] = "" if p.user == "" else _node_id(p.user, f"people[{k}].user")
+                out.append(entry)
         body.update(state_t_ns=_integer(message.state_t_ns, "state_t_ns"), people=out)
     data = msgpack.packb(body, use_bin_type=True)
     if len(data) > MAX_MESSAGE_BYTES:
@@ -211,14 +220,21 @@ def decode(data) -> object:
         raise ProtocolError(f"people: expected a list of at most {MAX_PEOPLE} people, got "
                             f"{len(people) if isinstance(people, list) else type(people).__name__}")
     if kind == "skeletons":
-        observed = [ObservedPerson(*fields) for fields in _people_in(people, "track")]
+        try:
+            fields = _people_in(people, "track")
+        except ProtocolError:  # the per-person order, so that the error is the first one
+            fields = [_person_in(entry, f"people[{k}]", "track") for k, entry in enumerate(people)]
         return Skeletons(**header, capture_t_ns=_integer(_field(body, "capture_t_ns"), "capture_t_ns"),
-                         people=tuple(observed))
-    state = []
-    for k, (entry, (person, joints, confidence, flags)) in enumerate(zip(people, _people_in(people, "person"))):
+                         people=tuple(ObservedPerson(*f) for f in fields))
+
+    def person_state(k, entry, fields):
         user = _field(entry, "user", f"people[{k}]")
-        user = "" if user == "" else _node_id(user, f"people[{k}].user")
-        state.append(PersonState(person, user, joints, confidence, flags))
+        return PersonState(fields[0], "" if user == "" else _node_id(user, f"people[{k}].user"), *fields[1:])
+
+    try:
+        state = [person_state(k, e, f) for k, (e, f) in enumerate(zip(people, _people_in(people, "person")))]
+    except ProtocolError:  # entry by entry, each one's fields before the next one's
+        state = [person_state(k, e, _person_in(e, f"people[{k}]", "person")) for k, e in enumerate(people)]
     return SessionState(**header, state_t_ns=_integer(_field(body, "state_t_ns"), "state_t_ns"), people=tuple(state))
 
 
@@ -254,14 +270,15 @@ def _person_out(p, where: str, id_key: str, identity, flags) -> dict:
 
 def _people_out(people, id_key: str, identities, flags) -> list[dict]:
     """Every person's encoded entry, the arrays of all people checked and converted at once (a
-    state of 16 people: 0.45 -> 0.08 ms); when something is wrong, _person_out person by person,
-    so that the error names the person and the field. The bytes are _person_out's."""
+    state of 16 people: 0.45 -> 0.08 ms); when an array is wrong, _person_out person by person,
+    so that the error names the person and the field. The bytes are _person_out's. (A wrong id
+    raises here; the callers then go person by person to find the first error.)"""
     count = len(people)
     try:
         joints = np.asarray([p.joints for p in people], dtype=np.float64)
         confidence = np.asarray([p.confidence for p in people], dtype=np.float64)
         bits = np.asarray(flags)
-    except (TypeError, ValueError):  # ragged or not numbers
+    except Exception:  # noqa: BLE001 - ragged, not numbers, too large: the per-person path says which
         joints = None
     if (count == 0 or joints is None or joints.shape != (count, JOINT_COUNT, 3)
             or confidence.shape != (count, JOINT_COUNT) or bits.shape != (count, JOINT_COUNT)
