@@ -341,30 +341,28 @@ def bench_resolution(width: int, height: int, *, mm: Any, cv2: Any, peers: Any,
                         return c.correct_f32(depth_m, None, m, o, None)
 
                     methods.append(Method((f"ours_{fill}_core_only", str(threads)), call_core))
-                if fill == "mesh" and hasattr(core, "set_rotation_path"):
-                    # The general rule on the same frame (what a Base away from the camera,
-                    # with parallax, costs): a corrector of its own with the rotation path off.
-                    general = mm.DepthCorrector(intrinsics, fill=fill,
-                                                fill_threshold_m=THRESHOLD_M, threads=threads)
-                    general._core.set_rotation_path(False)
-                    general_out = np.empty((height, width), np.float32)
+                def variant(switch_off: Callable[[Any], None], f=fill, t=threads) -> Callable:
+                    """A corrector of its own with one of its paths switched off, on this frame."""
+                    other = mm.DepthCorrector(intrinsics, fill=f, fill_threshold_m=THRESHOLD_M,
+                                              threads=t)
+                    switch_off(other._core)
+                    other_out = np.empty((height, width), np.float32)
 
-                    def call_general(c=general, o=general_out) -> Any:
+                    def call(c=other, o=other_out) -> Any:
                         return c.correct(depth_m, world_from_camera, world_from_base, out=o)
 
-                    methods.append(Method(("ours_mesh_general_rule", str(threads)), call_general))
+                    return call
+
+                if fill == "mesh" and hasattr(core, "set_rotation_path"):
+                    # The general rule on the same frame (what a Base away from the camera,
+                    # with parallax, costs): the rotation path off.
+                    methods.append(Method(("ours_mesh_general_rule", str(threads)),
+                                          variant(lambda c: c.set_rotation_path(False))))
                 if (threads == 1 and hasattr(core, "set_avx2_kernels")
                         and core.avx2_kernels_available()):
                     # What the hand-written AVX2 kernels (an AVX2 CPU without AVX-512) give
-                    # over the compiler's loops: a corrector of its own with them off.
-                    plain = mm.DepthCorrector(intrinsics, fill=fill,
-                                              fill_threshold_m=THRESHOLD_M, threads=threads)
-                    plain._core.set_avx2_kernels(False)
-                    plain_out = np.empty((height, width), np.float32)
-
-                    def call_plain(c=plain, o=plain_out) -> Any:
-                        return c.correct(depth_m, world_from_camera, world_from_base, out=o)
-
+                    # over the compiler's loops: the kernels off.
+                    call_plain = variant(lambda c: c.set_avx2_kernels(False))
                     methods.append(Method((f"ours_{fill}_compiler_loops", str(threads)),
                                           call_plain))
                     compiler_loops.setdefault(fill, call_plain().depth_m.copy())

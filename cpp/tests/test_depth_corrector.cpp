@@ -39,6 +39,25 @@ std::vector<float> random_depth(std::mt19937& rng, int w, int h, double zero_fra
     return d;
 }
 
+// A 48x36 scene and one pose for each path: the identity copy, the rotation path (a Base at
+// the camera) and the general path (a Base 5 cm away).
+struct EveryPath {
+    static constexpr int kWidth = 48, kHeight = 36;
+    Intrinsics k = mmtest::intrinsics(40, 40, 23.5, 17.5, kWidth, kHeight);
+    std::vector<float> depth;
+    std::vector<Matrix4> poses;
+};
+
+EveryPath every_path(unsigned seed) {
+    EveryPath e;
+    std::mt19937 rng(seed);
+    e.depth = random_depth(rng, EveryPath::kWidth, EveryPath::kHeight, 0.2, 1.0f, 3.0f);
+    Matrix4 moved = mmtest::rot_z(mmtest::deg(12));
+    moved[3] = 0.05;
+    e.poses = {identity4(), mmtest::rot_z(mmtest::deg(12)), moved};
+    return e;
+}
+
 std::vector<std::uint8_t> random_colour(std::mt19937& rng, int w, int h) {
     std::uniform_int_distribution<int> c(0, 255);
     std::vector<std::uint8_t> rgb(static_cast<std::size_t>(w) * h * 3);
@@ -524,18 +543,15 @@ TEST(DepthCorrector, CorrectRejectsBadInput) {
 // rotation path (whose one-thread form draws the points into the output as it maps the rows),
 // the general path, with and without colour, on one thread and two.
 TEST(DepthCorrector, BadDepthLeavesTheOutputsUntouched) {
-    const int w = 48, h = 36;
-    const Intrinsics k = mmtest::intrinsics(40, 40, 23.5, 17.5, w, h);
-    std::mt19937 rng(21);
-    const std::vector<float> depth = random_depth(rng, w, h, 0.2, 1.0f, 3.0f);
-    Matrix4 moved = mmtest::rot_z(mmtest::deg(12));
-    moved[3] = 0.05;
-    const Matrix4 poses[] = {identity4(), mmtest::rot_z(mmtest::deg(12)), moved};
+    const EveryPath scene = every_path(21);
+    const int w = EveryPath::kWidth, h = EveryPath::kHeight;
+    const Intrinsics& k = scene.k;
+    const std::vector<float>& depth = scene.depth;
     std::vector<std::uint8_t> rgb(static_cast<std::size_t>(w) * h * 3, 99);
     for (FillMode mode : kModes) {
         for (int threads : {1, 2}) {
             DepthCorrector c(k, k, mode, 0.1, threads);
-            for (const Matrix4& pose : poses) {
+            for (const Matrix4& pose : scene.poses) {
                 for (bool colour : {false, true}) {
                     for (int pixel : {0, w * h / 2 + 5, w * h - 1}) {
                         std::vector<float> d = depth;
@@ -561,17 +577,14 @@ TEST(DepthCorrector, BadDepthLeavesTheOutputsUntouched) {
 // buffer of its own (the rotation path's one-thread form draws the points into the output as
 // it maps the rows, so it must not run in place).
 TEST(DepthCorrector, InPlaceGivesTheSameAsASeparateOutput) {
-    const int w = 48, h = 36;
-    const Intrinsics k = mmtest::intrinsics(40, 40, 23.5, 17.5, w, h);
-    std::mt19937 rng(22);
-    const std::vector<float> depth = random_depth(rng, w, h, 0.2, 1.0f, 3.0f);
-    Matrix4 moved = mmtest::rot_z(mmtest::deg(12));
-    moved[3] = 0.05;
-    const Matrix4 poses[] = {identity4(), mmtest::rot_z(mmtest::deg(12)), moved};
+    const EveryPath scene = every_path(22);
+    const int w = EveryPath::kWidth, h = EveryPath::kHeight;
+    const Intrinsics& k = scene.k;
+    const std::vector<float>& depth = scene.depth;
     for (FillMode mode : kModes) {
         for (int threads : {1, 2}) {
             DepthCorrector c(k, k, mode, 0.1, threads);
-            for (const Matrix4& pose : poses) {
+            for (const Matrix4& pose : scene.poses) {
                 std::vector<float> separate(depth.size());
                 c.correct(mmtest::metres_image(depth, w, h), {}, pose, separate.data(), nullptr);
                 std::vector<float> buffer = depth;

@@ -147,9 +147,8 @@ def encode(message) -> bytes:
                     world_from_hmd=_rigid(message.world_from_hmd, "world_from_hmd").astype("<f8").tobytes())
     elif kind == "skeletons":
         people = _people(message.people, ObservedPerson, "people")
-        try:
-            out = _people_out(people, "track", [p.track_id for p in people], [p.supported for p in people])
-        except ProtocolError:  # the per-person order, so that the error is the first one
+        out = _people_out(people, "track", [p.track_id for p in people], [p.supported for p in people])
+        if out is None:  # something is wrong: person by person, so that the error names it
             out = [_person_out(p, f"people[{k}]", "track", p.track_id, p.supported) for k, p in enumerate(people)]
         body.update(capture_t_ns=_integer(message.capture_t_ns, "capture_t_ns"), people=out)
     elif kind == "pong":
@@ -158,16 +157,14 @@ def encode(message) -> bytes:
                     t1_ns=_integer(message.t1_ns, "t1_ns"))
     elif kind == "state":
         people = _people(message.people, PersonState, "people")
-        try:
-            out = _people_out(people, "person", [p.person for p in people], [p.seen for p in people])
-            for k, (p, entry) in enumerate(zip(people, out)):
-                entry["user"] = "" if p.user == "" else _node_id(p.user, f"people[{k}].user")
-        except ProtocolError:  # person by person, each one's fields before the next one's
-            out = []
-            for k, p in enumerate(people):
-                entry = _person_out(p, f"people[{k}]", "person", p.person, p.seen)
-                entry["user"] = "" if p.user == "" else _node_id(p.user, f"people[{k}].user")
-                out.append(entry)
+        fast = _people_out(people, "person", [p.person for p in people], [p.seen for p in people])
+        out = []
+        for k, p in enumerate(people):
+            # when something is wrong, person by person, each one's fields before its user, so
+            # that the error names the first bad field
+            entry = fast[k] if fast is not None else _person_out(p, f"people[{k}]", "person", p.person, p.seen)
+            entry["user"] = "" if p.user == "" else _node_id(p.user, f"people[{k}].user")
+            out.append(entry)
         body.update(state_t_ns=_integer(message.state_t_ns, "state_t_ns"), people=out)
     data = msgpack.packb(body, use_bin_type=True)
     if len(data) > MAX_MESSAGE_BYTES:
@@ -220,21 +217,22 @@ def decode(data) -> object:
         raise ProtocolError(f"people: expected a list of at most {MAX_PEOPLE} people, got "
                             f"{len(people) if isinstance(people, list) else type(people).__name__}")
     if kind == "skeletons":
-        try:
-            fields = _people_in(people, "track")
-        except ProtocolError:  # the per-person order, so that the error is the first one
+        fields = _people_in(people, "track")
+        if fields is None:  # something is wrong: entry by entry, so that the error names it
             fields = [_person_in(entry, f"people[{k}]", "track") for k, entry in enumerate(people)]
         return Skeletons(**header, capture_t_ns=_integer(_field(body, "capture_t_ns"), "capture_t_ns"),
                          people=tuple(ObservedPerson(*f) for f in fields))
 
-    def person_state(k, entry, fields):
+    fast = _people_in(people, "person")
+    state = []
+    for k, entry in enumerate(people):
+        # when something is wrong, entry by entry, each one's fields before its user, so that
+        # the error names the first bad field
+        person, joints, confidence, flags = fast[k] if fast is not None else _person_in(entry, f"people[{k}]",
+                                                                                          "person")
         user = _field(entry, "user", f"people[{k}]")
-        return PersonState(fields[0], "" if user == "" else _node_id(user, f"people[{k}].user"), *fields[1:])
-
-    try:
-        state = [person_state(k, e, f) for k, (e, f) in enumerate(zip(people, _people_in(people, "person")))]
-    except ProtocolError:  # entry by entry, each one's fields before the next one's
-        state = [person_state(k, e, _person_in(e, f"people[{k}]", "person")) for k, e in enumerate(people)]
+        state.append(PersonState(person, "" if user == "" else _node_id(user, f"people[{k}].user"), joints,
+                                 confidence, flags))
     return SessionState(**header, state_t_ns=_integer(_field(body, "state_t_ns"), "state_t_ns"), people=tuple(state))
 
 
@@ -268,56 +266,60 @@ def _person_out(p, where: str, id_key: str, identity, flags) -> dict:
             "confidence": confidence.astype("<f4").tobytes(), "flags": np.packbits(flags).tobytes()}
 
 
-def _people_out(people, id_key: str, identities, flags) -> list[dict]:
+def _people_out(people, id_key: str, identities, flags) -> list[dict] | None:
     """Every person's encoded entry, the arrays of all people checked and converted at once (a
-    state of 16 people: 0.45 -> 0.08 ms); when an array is wrong, _person_out person by person,
-    so that the error names the person and the field. The bytes are _person_out's. (A wrong id
-    raises here; the callers then go person by person to find the first error.)"""
+    state of 16 people: 0.45 -> 0.08 ms), the bytes _person_out's; None if anything is wrong
+    (the caller then goes person by person, so that the error names the first bad person and
+    field)."""
     count = len(people)
+    if count == 0:
+        return []
     try:
         joints = np.asarray([p.joints for p in people], dtype=np.float64)
         confidence = np.asarray([p.confidence for p in people], dtype=np.float64)
         bits = np.asarray(flags)
-    except Exception:  # noqa: BLE001 - ragged, not numbers, too large: the per-person path says which
-        joints = None
-    if (count == 0 or joints is None or joints.shape != (count, JOINT_COUNT, 3)
-            or confidence.shape != (count, JOINT_COUNT) or bits.shape != (count, JOINT_COUNT)
-            or bits.dtype != bool or not np.isfinite(joints).all()
+        ids = [_integer(identity, id_key, 0) for identity in identities]
+    except Exception:  # noqa: BLE001 - ragged, not numbers, too large, a bad id: the per-person path says which
+        return None
+    if (joints.shape != (count, JOINT_COUNT, 3) or confidence.shape != (count, JOINT_COUNT)
+            or bits.shape != (count, JOINT_COUNT) or bits.dtype != bool or not np.isfinite(joints).all()
             or not ((confidence >= 0) & (confidence <= 1)).all()):  # NaN fails this too
-        return [_person_out(p, f"people[{k}]", id_key, identity, f)
-                for k, (p, identity, f) in enumerate(zip(people, identities, flags))]
+        return None
     joints32 = joints.astype("<f4")
     confidence32 = confidence.astype("<f4")
     packed = np.packbits(bits, axis=1)
-    return [{id_key: _integer(identity, f"people[{k}].{id_key}", 0), "joints": joints32[k].tobytes(),
-             "confidence": confidence32[k].tobytes(), "flags": packed[k].tobytes()}
-            for k, identity in enumerate(identities)]
+    return [{id_key: ids[k], "joints": joints32[k].tobytes(), "confidence": confidence32[k].tobytes(),
+             "flags": packed[k].tobytes()} for k in range(count)]
 
 
-def _people_in(entries: list, id_key: str) -> list[tuple]:
+def _people_in(entries: list, id_key: str) -> list[tuple] | None:
     """(identity, joints, confidence, flags) of every entry, the arrays of all decoded and
-    checked at once (a state of 16 people: 0.82 -> 0.12 ms); when something is wrong, _person_in
-    entry by entry, so that the error names the person and the field."""
+    checked at once (a state of 16 people: 0.82 -> 0.12 ms); None if anything is wrong (the
+    caller then goes entry by entry, so that the error names the first bad entry and field)."""
     joint_bytes, confidence_bytes = JOINT_COUNT * 3 * 4, JOINT_COUNT * 4
     flag_bytes = (JOINT_COUNT + 7) // 8
-    well_formed = all(
-        isinstance(e, dict) and isinstance(e.get("joints"), bytes) and len(e["joints"]) == joint_bytes
-        and isinstance(e.get("confidence"), bytes) and len(e["confidence"]) == confidence_bytes
-        and isinstance(e.get("flags"), bytes) and len(e["flags"]) == flag_bytes and id_key in e
-        for e in entries)
-    if well_formed and entries:
-        count = len(entries)
-        with np.errstate(invalid="ignore"):  # a signalling NaN warns in the cast; refused below
-            joints = np.frombuffer(b"".join(e["joints"] for e in entries), "<f4").reshape(
-                count, JOINT_COUNT, 3).astype(np.float64)
-            confidence = np.frombuffer(b"".join(e["confidence"] for e in entries), "<f4").reshape(
-                count, JOINT_COUNT).astype(np.float64)
-        if np.isfinite(joints).all() and ((confidence >= 0) & (confidence <= 1)).all():
-            packed = np.frombuffer(b"".join(e["flags"] for e in entries), np.uint8).reshape(count, flag_bytes)
-            flags = np.unpackbits(packed, axis=1)[:, :JOINT_COUNT].astype(bool)
-            return [(_integer(e[id_key], f"people[{k}].{id_key}", 0), joints[k], confidence[k], flags[k])
-                    for k, e in enumerate(entries)]
-    return [_person_in(entry, f"people[{k}]", id_key) for k, entry in enumerate(entries)]
+    if not all(isinstance(e, dict) and isinstance(e.get("joints"), bytes) and len(e["joints"]) == joint_bytes
+               and isinstance(e.get("confidence"), bytes) and len(e["confidence"]) == confidence_bytes
+               and isinstance(e.get("flags"), bytes) and len(e["flags"]) == flag_bytes and id_key in e
+               for e in entries):
+        return None
+    if not entries:
+        return []
+    try:
+        ids = [_integer(e[id_key], id_key, 0) for e in entries]
+    except ProtocolError:
+        return None
+    count = len(entries)
+    with np.errstate(invalid="ignore"):  # a signalling NaN warns in the cast; refused below
+        joints = np.frombuffer(b"".join(e["joints"] for e in entries), "<f4").reshape(
+            count, JOINT_COUNT, 3).astype(np.float64)
+        confidence = np.frombuffer(b"".join(e["confidence"] for e in entries), "<f4").reshape(
+            count, JOINT_COUNT).astype(np.float64)
+    if not (np.isfinite(joints).all() and ((confidence >= 0) & (confidence <= 1)).all()):
+        return None
+    packed = np.frombuffer(b"".join(e["flags"] for e in entries), np.uint8).reshape(count, flag_bytes)
+    flags = np.unpackbits(packed, axis=1)[:, :JOINT_COUNT].astype(bool)
+    return [(ids[k], joints[k], confidence[k], flags[k]) for k in range(count)]
 
 
 def _person_in(entry, where: str, id_key: str):
